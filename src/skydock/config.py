@@ -1,0 +1,900 @@
+"""The typed, frozen configuration tree of skydock.
+
+Every number of the paper is a default here, written once, with its unit and the
+paper section it comes from. Where the paper is silent the choice is marked
+``paper="(choice)"`` and explained in ``doc``. The tree loads from TOML and takes
+``key=value`` overrides; every value is validated against its allowed range, and a
+bad key or value raises :class:`~skydock.errors.ConfigError` with one line that names
+the key, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from skydock.config_base import (
+    CHOICE,
+    SEC_FAIL,
+    SEC_GATE,
+    SEC_HW,
+    SEC_OBS,
+    SEC_PPO,
+    SEC_SIM,
+    param,
+    section,
+)
+from skydock.errors import ConfigError
+
+T = TypeVar("T")
+
+
+# --------------------------------------------------------------------------- timing
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Simulation and control clocks."""
+
+    physics_dt_s: float = param(0.004, unit="s", lo=1e-4, hi=0.02, paper=SEC_SIM, doc="Physics time step.")
+    control_dt_s: float = param(
+        0.05, unit="s", lo=0.01, hi=0.2, paper=SEC_SIM, doc="Navigation/control period (20 Hz)."
+    )
+
+
+# --------------------------------------------------------------------------- vehicles
+
+
+@dataclass(frozen=True)
+class VehiclesConfig:
+    """Mass and geometry of the carrier (mother) and the child."""
+
+    carrier_mass_kg: float = param(14.0, unit="kg", lo=1.0, hi=100.0, paper=SEC_HW, doc="Carrier hexarotor mass.")
+    child_mass_kg: float = param(1.9, unit="kg", lo=0.1, hi=20.0, paper=SEC_HW, doc="Child quadrotor mass.")
+    deck_diameter_m: float = param(0.95, unit="m", lo=0.2, hi=5.0, paper=SEC_HW, doc="Recovery deck diameter.")
+    child_diameter_m: float = param(0.75, unit="m", lo=0.1, hi=3.0, paper=SEC_HW, doc="Child overall diameter.")
+
+
+# --------------------------------------------------------------------------- sensors
+
+
+@dataclass(frozen=True)
+class RTKConfig:
+    """RTK-GNSS per vehicle: white Gaussian position and velocity noise."""
+
+    sigma_horizontal_m: float = param(
+        0.02, unit="m", lo=0.0, hi=5.0, paper=SEC_SIM, doc="Horizontal position noise std per axis."
+    )
+    sigma_vertical_m: float = param(0.04, unit="m", lo=0.0, hi=5.0, paper=SEC_SIM, doc="Vertical position noise std.")
+    velocity_sigma_m_s: float = param(
+        0.03,
+        unit="m/s",
+        lo=0.0,
+        hi=2.0,
+        doc="Velocity noise std per axis of each vehicle's navigation velocity (RTK/EKF); typical u-blox F9P figure.",
+    )
+
+
+@dataclass(frozen=True)
+class RelativeBiasConfig:
+    """Slowly varying bias of the RTK relative state (carrier minus child), per horizontal axis."""
+
+    initial_sigma_m: float = param(
+        0.03,
+        unit="m",
+        lo=0.0,
+        hi=2.0,
+        paper=SEC_PPO,
+        doc="Std of the per-episode initial horizontal relative-state bias (paper: 'randomizes relative-state bias'; magnitude a choice).",
+    )
+    walk_sigma_m_sqrt_s: float = param(
+        0.005,
+        unit="m/sqrt(s)",
+        lo=0.0,
+        hi=1.0,
+        doc="Random-walk intensity of the horizontal relative-state bias.",
+    )
+    vertical_initial_sigma_m: float = param(
+        0.03, unit="m", lo=0.0, hi=2.0, doc="Std of the per-episode vertical relative-state bias."
+    )
+
+
+@dataclass(frozen=True)
+class MarkerConfig:
+    """Downward camera + fiducial detector on the child: latency, dropout, noise, drifting bias, cone."""
+
+    latency_min_steps: int = param(
+        1,
+        unit="control steps",
+        lo=0,
+        hi=64,
+        paper=SEC_SIM,
+        doc="Smallest detection latency (sampled per episode).",
+    )
+    latency_max_steps: int = param(
+        8,
+        unit="control steps",
+        lo=0,
+        hi=64,
+        paper=SEC_SIM,
+        doc="Largest detection latency (1-8 steps = 50-400 ms).",
+    )
+    dropout_prob: float = param(
+        0.15,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        paper=SEC_SIM,
+        doc="Per-frame dropout probability (blur, partial occlusion).",
+    )
+    noise_sigma_m: float = param(
+        0.015,
+        unit="m",
+        lo=0.0,
+        hi=1.0,
+        paper=SEC_SIM,
+        doc="Additive Gaussian noise std of marker x-y.",
+    )
+    bias_walk_sigma_m_sqrt_s: float = param(
+        0.005,
+        unit="m/sqrt(s)",
+        lo=0.0,
+        hi=1.0,
+        paper=SEC_SIM,
+        doc="Random-walk intensity of the marker x-y bias (the paper's 0.5 cm/s).",
+    )
+    fov_half_angle_deg: float = param(
+        35.0,
+        unit="deg",
+        lo=1.0,
+        hi=89.0,
+        doc="Half-angle of the detection cone about the camera's down axis (OpenMV with its standard ~70 deg lens).",
+    )
+    max_range_m: float = param(6.0, unit="m", lo=0.1, hi=100.0, doc="Farthest distance at which the marker is decoded.")
+    min_range_m: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="Nearest distance at which the marker is decoded.")
+
+
+@dataclass(frozen=True)
+class RangeSensorConfig:
+    """1-D downward range sensor (LiDAR) on each vehicle."""
+
+    noise_sigma_m: float = param(0.02, unit="m", lo=0.0, hi=1.0, paper=SEC_SIM, doc="Gaussian noise std.")
+    dropout_prob: float = param(
+        0.04, unit="1", lo=0.0, hi=1.0, paper=SEC_SIM, doc="Random dropout probability per sample."
+    )
+    max_range_m: float = param(12.0, unit="m", lo=0.1, hi=200.0, doc="Maximum range (TFmini-class LiDAR).")
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    """Carrier-to-child state broadcast (used by the mission; in the terminal phase it gives v_M and tilt)."""
+
+    carrier_velocity_sigma_m_s: float = param(
+        0.03,
+        unit="m/s",
+        lo=0.0,
+        hi=2.0,
+        doc="Noise std of the broadcast carrier velocity per axis.",
+    )
+    carrier_tilt_sigma_deg: float = param(
+        0.2, unit="deg", lo=0.0, hi=10.0, doc="Noise std of the broadcast carrier roll/pitch."
+    )
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """All sensor models."""
+
+    rtk: RTKConfig = section(RTKConfig)
+    relative_bias: RelativeBiasConfig = section(RelativeBiasConfig)
+    marker: MarkerConfig = section(MarkerConfig)
+    range: RangeSensorConfig = section(RangeSensorConfig)
+    telemetry: TelemetryConfig = section(TelemetryConfig)
+
+
+# --------------------------------------------------------------------------- disturbances
+
+
+@dataclass(frozen=True)
+class WakeConfig:
+    """Carrier-wake surrogate s(r, h) = k_dw exp(-r^2 / (2 sigma_r^2)) exp(-h / h0)."""
+
+    sigma_r_m: float = param(0.40, unit="m", lo=0.01, hi=10.0, paper=SEC_SIM, doc="Radial length scale.")
+    h0_m: float = param(0.60, unit="m", lo=0.01, hi=10.0, paper=SEC_SIM, doc="Vertical decay length.")
+    k_dw_min_n: float = param(
+        0.5,
+        unit="N",
+        lo=0.0,
+        hi=50.0,
+        paper=SEC_SIM,
+        doc="Lower bound of the per-episode gain k_dw.",
+    )
+    k_dw_max_n: float = param(
+        2.0,
+        unit="N",
+        lo=0.0,
+        hi=50.0,
+        paper=SEC_SIM,
+        doc="Upper bound of the per-episode gain k_dw.",
+    )
+    direction: str = param(
+        "down",
+        unit="-",
+        choices=("down", "up"),
+        doc="Direction of the wake force on the child: the carrier rotors' inflow draws air down through the region above the deck.",
+    )
+    lateral_fraction: float = param(
+        0.25,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Radial-outward force as a fraction of s(r,h): recirculation near the deck edge pushes the child off-centre.",
+    )
+
+
+@dataclass(frozen=True)
+class GustConfig:
+    """Ornstein-Uhlenbeck gust force per vehicle and axis."""
+
+    sigma_max_n: float = param(
+        1.5,
+        unit="N",
+        lo=0.0,
+        hi=50.0,
+        paper=SEC_SIM,
+        doc="Stationary std at full curriculum difficulty (per-episode std uniform in [0, this]).",
+    )
+    correlation_time_s: float = param(1.0, unit="s", lo=0.01, hi=100.0, doc="OU correlation time.")
+    vertical_fraction: float = param(
+        0.5, unit="1", lo=0.0, hi=1.0, doc="Vertical gust std as a fraction of the horizontal one."
+    )
+
+
+@dataclass(frozen=True)
+class CarrierMotionConfig:
+    """Carrier (deck) motion during the terminal phase: drift, acceleration and attitude."""
+
+    deck_velocity_max_m_s: float = param(
+        0.50,
+        unit="m/s",
+        lo=0.0,
+        hi=10.0,
+        paper=SEC_PPO,
+        doc="Per-axis horizontal deck velocity, uniform in [-v, v].",
+    )
+    accel_sigma_m_s2: float = param(
+        0.15,
+        unit="m/s^2",
+        lo=0.0,
+        hi=10.0,
+        paper=SEC_PPO,
+        doc="Std of the carrier's random (OU) acceleration (paper: 'randomizes carrier acceleration'; magnitude a choice).",
+    )
+    accel_correlation_time_s: float = param(
+        2.0, unit="s", lo=0.01, hi=100.0, doc="Correlation time of the carrier acceleration."
+    )
+    vertical_velocity_sigma_m_s: float = param(
+        0.03, unit="m/s", lo=0.0, hi=2.0, doc="Std of the carrier's altitude-hold velocity wander."
+    )
+    tilt_static_sigma_deg: float = param(
+        2.0,
+        unit="deg",
+        lo=0.0,
+        hi=30.0,
+        paper=SEC_FAIL,
+        doc="Std of the per-episode static roll/pitch (wind trim); half-normal magnitude, so tilts above 7 deg (class 2) are rare.",
+    )
+    tilt_osc_amplitude_max_deg: float = param(
+        1.5,
+        unit="deg",
+        lo=0.0,
+        hi=30.0,
+        paper=SEC_FAIL,
+        doc="Largest attitude oscillation amplitude.",
+    )
+    tilt_osc_freq_min_hz: float = param(
+        2.0,
+        unit="Hz",
+        lo=0.0,
+        hi=10.0,
+        paper=SEC_FAIL,
+        doc="Lowest attitude oscillation frequency.",
+    )
+    tilt_osc_freq_max_hz: float = param(
+        5.0,
+        unit="Hz",
+        lo=0.0,
+        hi=10.0,
+        paper=SEC_FAIL,
+        doc="Highest attitude oscillation frequency.",
+    )
+
+
+@dataclass(frozen=True)
+class DisturbancesConfig:
+    """Aerodynamic disturbance models."""
+
+    wake: WakeConfig = section(WakeConfig)
+    gust: GustConfig = section(GustConfig)
+
+
+# --------------------------------------------------------------------------- episode
+
+
+@dataclass(frozen=True)
+class InitialConditionsConfig:
+    """Initial-condition ranges of a terminal episode at full curriculum difficulty."""
+
+    planar_radius_min_m: float = param(
+        0.30,
+        unit="m",
+        lo=0.0,
+        hi=20.0,
+        paper=SEC_PPO,
+        doc="Smallest initial planar child-to-deck radius.",
+    )
+    planar_radius_max_m: float = param(
+        1.80, unit="m", lo=0.0, hi=20.0, paper=SEC_PPO, doc="Largest initial planar radius."
+    )
+    height_min_m: float = param(
+        1.50,
+        unit="m",
+        lo=0.1,
+        hi=50.0,
+        paper=SEC_PPO,
+        doc="Smallest initial height above the deck.",
+    )
+    height_max_m: float = param(
+        3.50, unit="m", lo=0.1, hi=50.0, paper=SEC_PPO, doc="Largest initial height above the deck."
+    )
+    velocity_sigma_m_s: float = param(
+        0.15,
+        unit="m/s",
+        lo=0.0,
+        hi=5.0,
+        paper=SEC_PPO,
+        doc="Std of the initial child velocity (relative to the deck) per axis.",
+    )
+    time_constant_min_s: float = param(
+        0.16,
+        unit="s",
+        lo=0.01,
+        hi=5.0,
+        paper=SEC_PPO,
+        doc="Shortest velocity-response time constant.",
+    )
+    time_constant_max_s: float = param(
+        0.32,
+        unit="s",
+        lo=0.01,
+        hi=5.0,
+        paper=SEC_PPO,
+        doc="Longest velocity-response time constant.",
+    )
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the paper's reward (Eq. reward)."""
+
+    planar_error: float = param(1.50, unit="1/m", lo=0.0, hi=100.0, paper=SEC_PPO, doc="Weight of -r_xy.")
+    planar_speed: float = param(0.32, unit="s/m", lo=0.0, hi=100.0, paper=SEC_PPO, doc="Weight of -v_xy.")
+    height_error: float = param(0.30, unit="1/m", lo=0.0, hi=100.0, paper=SEC_PPO, doc="Weight of -|e_z|.")
+    action_effort: float = param(0.018, unit="1", lo=0.0, hi=100.0, paper=SEC_PPO, doc="Weight of -||a||^2.")
+    closing_rate: float = param(0.30, unit="s/m", lo=0.0, hi=100.0, paper=SEC_PPO, doc="Weight of +clip(rho, -1, 1).")
+    visibility: float = param(0.08, unit="1", lo=0.0, hi=100.0, paper=SEC_PPO, doc="Weight of +s_V.")
+    success_bonus: float = param(35.0, unit="1", lo=0.0, hi=1e4, paper=SEC_PPO, doc="Bonus at successful capture.")
+
+
+@dataclass(frozen=True)
+class SuccessConfig:
+    """Capture envelope and episode-ending geometry."""
+
+    planar_radius_max_m: float = param(0.16, unit="m", lo=0.0, hi=5.0, paper=SEC_PPO, doc="r_xy below this at capture.")
+    planar_speed_max_m_s: float = param(
+        0.28, unit="m/s", lo=0.0, hi=5.0, paper=SEC_PPO, doc="Relative v_xy below this at capture."
+    )
+    vertical_speed_max_m_s: float = param(
+        0.35, unit="m/s", lo=0.0, hi=5.0, paper=SEC_PPO, doc="Relative |v_z| below this at capture."
+    )
+    seated_corridor_m: float = param(
+        0.05,
+        unit="m",
+        lo=0.0,
+        hi=1.0,
+        paper=SEC_PPO,
+        doc="Seated-height corridor: capture is evaluated once the landing-gear gap to the deck is below this.",
+    )
+    abort_radius_m: float = param(
+        3.0,
+        unit="m",
+        lo=0.1,
+        hi=100.0,
+        doc="Planar radius beyond which the child has left the recovery region.",
+    )
+    abort_height_m: float = param(
+        6.0,
+        unit="m",
+        lo=0.1,
+        hi=100.0,
+        doc="Height above the deck beyond which the child has left the recovery region.",
+    )
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One terminal-recovery episode."""
+
+    time_limit_s: float = param(
+        20.0,
+        unit="s",
+        lo=0.5,
+        hi=600.0,
+        doc="Time limit (truncation). Longest expected approach: 3.5 m descent plus 1.8 m lateral plus gated final descent, about 10 s.",
+    )
+    tau_v_cap_s: float = param(
+        2.0,
+        unit="s",
+        lo=0.1,
+        hi=100.0,
+        doc="Marker staleness tau_V saturates here in the observation (never-seen marker).",
+    )
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """Curriculum difficulty in [0, 1]: scales initial spread and disturbance levels."""
+
+    start_difficulty: float = param(0.0, unit="1", lo=0.0, hi=1.0, doc="Difficulty at the first PPO update.")
+    ramp_fraction: float = param(
+        0.45,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        paper=SEC_PPO,
+        doc="Fraction of PPO updates over which difficulty rises to 1.",
+    )
+
+
+# --------------------------------------------------------------------------- autonomy
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """Mapping of the normalised action to a carrier-relative velocity reference."""
+
+    scale_xy_m_s: float = param(
+        1.5,
+        unit="m/s",
+        lo=0.0,
+        hi=20.0,
+        paper=SEC_OBS,
+        doc="Horizontal scale of diag(1.5, 1.5, 1.0).",
+    )
+    scale_z_m_s: float = param(
+        1.0,
+        unit="m/s",
+        lo=0.0,
+        hi=20.0,
+        paper=SEC_OBS,
+        doc="Vertical scale of diag(1.5, 1.5, 1.0).",
+    )
+    feedforward_carrier_velocity: bool = param(
+        True,
+        unit="-",
+        doc="Add the broadcast carrier velocity to the commanded relative velocity (the command is carrier-relative).",
+    )
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """RTK-vision relative-state estimator."""
+
+    rtk_gain: float = param(
+        0.35,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Correction gain of the RTK relative-position filter (predicted with the relative velocity).",
+    )
+    marker_gain: float = param(
+        0.5,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Gain with which a new marker observation updates the vision offset on top of RTK.",
+    )
+    range_gain: float = param(
+        0.5,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Gain with which a valid range sample updates the vertical offset.",
+    )
+    range_gate_m: float = param(
+        0.5,
+        unit="m",
+        lo=0.01,
+        hi=10.0,
+        doc="Range samples further than this from the RTK height are rejected (beam off the deck).",
+    )
+    latency_compensation: bool = param(
+        True,
+        unit="-",
+        doc="Compare a marker detection with the RTK estimate at its capture time (frames are time-stamped).",
+    )
+
+
+@dataclass(frozen=True)
+class GateConfig:
+    """Deterministic safety gate: four conditions held for a dwell before descent."""
+
+    r_gate_m: float = param(0.20, unit="m", lo=0.0, hi=5.0, paper=SEC_GATE, doc="Lateral alignment threshold.")
+    tau_max_s: float = param(0.60, unit="s", lo=0.0, hi=10.0, paper=SEC_GATE, doc="Marker staleness threshold.")
+    tilt_max_deg: float = param(
+        8.0, unit="deg", lo=0.0, hi=45.0, paper=SEC_GATE, doc="Carrier roll and pitch threshold."
+    )
+    vz_max_m_s: float = param(
+        0.35, unit="m/s", lo=0.0, hi=5.0, paper=SEC_GATE, doc="Vertical approach speed threshold."
+    )
+    vxy_max_m_s: float = param(
+        0.30, unit="m/s", lo=0.0, hi=5.0, paper=SEC_GATE, doc="Lateral relative speed threshold."
+    )
+    dwell_s: float = param(
+        0.30,
+        unit="s",
+        lo=0.0,
+        hi=10.0,
+        paper=SEC_GATE,
+        doc="Time all conditions must hold before descent.",
+    )
+    gate_height_m: float = param(
+        0.50,
+        unit="m",
+        lo=0.0,
+        hi=10.0,
+        doc="Gap above the deck below which descent needs gate authorisation; above it the child may descend freely to it.",
+    )
+    approach_gain_1_s: float = param(
+        1.5,
+        unit="1/s",
+        lo=0.0,
+        hi=20.0,
+        doc="Above the gate height while closed, descent is limited to this gain times the gap to the gate height.",
+    )
+
+
+@dataclass(frozen=True)
+class BlendConfig:
+    """Lateral blend of the policy with a stabilising visual servo (rigid-body transfer)."""
+
+    policy_weight: float = param(
+        0.85,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        paper=SEC_GATE,
+        doc="Weight of the policy's lateral command.",
+    )
+    servo_gain_1_s: float = param(
+        1.0, unit="1/s", lo=0.0, hi=20.0, doc="Visual-servo gain on the estimated lateral error."
+    )
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """Stabilising velocity-feedback teacher (the warm-start expert)."""
+
+    kp_xy_1_s: float = param(1.2, unit="1/s", lo=0.0, hi=20.0, doc="Lateral position gain.")
+    kd_xy: float = param(0.2, unit="1", lo=0.0, hi=5.0, doc="Lateral relative-velocity damping.")
+    vxy_max_m_s: float = param(1.2, unit="m/s", lo=0.0, hi=20.0, doc="Lateral relative speed limit.")
+    descend_radius_m: float = param(0.35, unit="m", lo=0.0, hi=5.0, doc="Descend only within this estimated radius.")
+    approach_descent_m_s: float = param(0.7, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed above the gate height.")
+    final_descent_m_s: float = param(0.25, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed below the gate height.")
+    height_gain_1_s: float = param(
+        1.0, unit="1/s", lo=0.0, hi=20.0, doc="Height-proportional slowing near the gate height."
+    )
+
+
+@dataclass(frozen=True)
+class PDConfig:
+    """PD baseline: lateral PD on the estimate, scheduled descent. Gains are tuned in `skydock tune`."""
+
+    kp_xy_1_s: float = param(1.0, unit="1/s", lo=0.0, hi=20.0, doc="Lateral proportional gain.")
+    kd_xy: float = param(0.3, unit="1", lo=0.0, hi=5.0, doc="Lateral derivative gain (on relative velocity).")
+    kp_z_1_s: float = param(0.8, unit="1/s", lo=0.0, hi=20.0, doc="Vertical proportional gain on the estimated gap.")
+    vz_max_m_s: float = param(0.6, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed limit.")
+    descend_radius_m: float = param(0.3, unit="m", lo=0.0, hi=5.0, doc="Descend only within this estimated radius.")
+
+
+@dataclass(frozen=True)
+class AutonomyConfig:
+    """The autonomy stack shared by every world."""
+
+    action: ActionConfig = section(ActionConfig)
+    estimator: EstimatorConfig = section(EstimatorConfig)
+    gate: GateConfig = section(GateConfig)
+    blend: BlendConfig = section(BlendConfig)
+    teacher: TeacherConfig = section(TeacherConfig)
+    pd: PDConfig = section(PDConfig)
+
+
+# --------------------------------------------------------------------------- simulators
+
+
+@dataclass(frozen=True)
+class TerminalSimConfig:
+    """Batched terminal-recovery simulator."""
+
+    use_blend: bool = param(
+        False,
+        unit="-",
+        paper=SEC_GATE,
+        doc="Apply the 85/15 lateral blend (the paper uses it in the rigid-body transfer, not in training).",
+    )
+    gate_enabled: bool = param(True, unit="-", paper=SEC_GATE, doc="Supervise descent with the safety gate.")
+
+
+# --------------------------------------------------------------------------- root
+
+
+@dataclass(frozen=True)
+class SkydockConfig:
+    """Root of the config tree."""
+
+    timing: TimingConfig = section(TimingConfig)
+    vehicles: VehiclesConfig = section(VehiclesConfig)
+    sensors: SensorsConfig = section(SensorsConfig)
+    disturbances: DisturbancesConfig = section(DisturbancesConfig)
+    carrier: CarrierMotionConfig = section(CarrierMotionConfig)
+    initial: InitialConditionsConfig = section(InitialConditionsConfig)
+    reward: RewardConfig = section(RewardConfig)
+    success: SuccessConfig = section(SuccessConfig)
+    episode: EpisodeConfig = section(EpisodeConfig)
+    curriculum: CurriculumConfig = section(CurriculumConfig)
+    autonomy: AutonomyConfig = section(AutonomyConfig)
+    terminal: TerminalSimConfig = section(TerminalSimConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+# --------------------------------------------------------------------------- machinery
+
+_CROSS_CHECKS: tuple[tuple[str, str], ...] = (
+    ("sensors.marker.latency_min_steps", "sensors.marker.latency_max_steps"),
+    ("sensors.marker.min_range_m", "sensors.marker.max_range_m"),
+    ("disturbances.wake.k_dw_min_n", "disturbances.wake.k_dw_max_n"),
+    ("carrier.tilt_osc_freq_min_hz", "carrier.tilt_osc_freq_max_hz"),
+    ("initial.planar_radius_min_m", "initial.planar_radius_max_m"),
+    ("initial.height_min_m", "initial.height_max_m"),
+    ("initial.time_constant_min_s", "initial.time_constant_max_s"),
+)
+
+
+def _type_hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def iter_params(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any], Any]]:
+    """Yield ``(dotted_key, field, value)`` for every leaf parameter of a config tree."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from iter_params(value, key + ".")
+        else:
+            yield key, f, value
+
+
+def get_value(cfg: Any, key: str) -> Any:
+    """Value at a dotted key."""
+    obj = cfg
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    if meta.get("choices"):
+        return "one of " + ", ".join(meta["choices"])
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None and hi is None:
+        return "any"
+    return f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+
+
+def validate(cfg: SkydockConfig) -> None:
+    """Check every leaf's type and range, and the min <= max pairs."""
+    hints_cache: dict[type, dict[str, Any]] = {}
+    for key, f, value in iter_params(cfg):
+        meta = f.metadata
+        owner = get_value(cfg, key.rsplit(".", 1)[0]) if "." in key else cfg
+        hints = hints_cache.setdefault(type(owner), _type_hints(type(owner)))
+        expected = hints[f.name]
+        unit = meta.get("unit", "")
+        where = f"{key} = {value!r}"
+        if expected is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where} must be true or false")
+            continue
+        if expected is str:
+            if not isinstance(value, str):
+                raise ConfigError(f"{where} must be a string ({_range_text(meta)})")
+            if meta.get("choices") and value not in meta["choices"]:
+                raise ConfigError(f"{where} is not allowed; allowed: {_range_text(meta)}")
+            continue
+        if expected is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{where} must be an integer in {_range_text(meta)} {unit}".rstrip())
+        elif expected is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"{where} must be a number in {_range_text(meta)} {unit}".rstrip())
+            if not math.isfinite(float(value)):
+                raise ConfigError(f"{where} must be finite; allowed range {_range_text(meta)} {unit}".rstrip())
+        lo, hi = meta.get("lo"), meta.get("hi")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ConfigError(f"{where} is out of range; allowed range {_range_text(meta)} {unit}".rstrip())
+    for lo_key, hi_key in _CROSS_CHECKS:
+        lo_v, hi_v = get_value(cfg, lo_key), get_value(cfg, hi_key)
+        if lo_v > hi_v:
+            raise ConfigError(f"{lo_key} = {lo_v!r} must not exceed {hi_key} = {hi_v!r}")
+    # 50 ms / 4 ms = 12.5 is the paper's own pair: worlds with a physics step schedule
+    # control at the first physics step at or after each control instant (12 or 13 steps).
+
+
+def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:
+    """Build a (nested) dataclass from a mapping, naming unknown keys."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{prefix.rstrip('.') or '<root>'} must be a table, got {data!r}")
+    hints = _type_hints(cls)
+    names = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    kwargs: dict[str, Any] = {}
+    for k, v in data.items():
+        if k not in names:
+            allowed = ", ".join(sorted(names))
+            raise ConfigError(f"unknown config key {prefix}{k}; allowed keys here: {allowed}")
+        sub = hints[k]
+        if dataclasses.is_dataclass(sub):
+            kwargs[k] = _build(sub, v, f"{prefix}{k}.")  # type: ignore[arg-type]
+        else:
+            if sub is float and isinstance(v, int) and not isinstance(v, bool):
+                v = float(v)
+            kwargs[k] = v
+    return cls(**kwargs)
+
+
+def _tree_to_dict(obj: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        out[f.name] = _tree_to_dict(v) if dataclasses.is_dataclass(v) else v
+    return out
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """The config as a nested plain dict."""
+    return _tree_to_dict(cfg)
+
+
+def _parse_scalar(text: str) -> Any:
+    """Parse an override value as TOML (numbers, booleans, quoted strings), else a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_overrides(items: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    """Turn ``["a.b=1", "c.d=true"]`` into a nested mapping."""
+    nested: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} must look like section.key=value")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ConfigError(f"override {item!r} has an empty key")
+        node = nested
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r} conflicts with another override")
+        node[parts[-1]] = _parse_scalar(text.strip())
+    return nested
+
+
+def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> SkydockConfig:
+    """Load the config: built-in defaults, then a TOML file, then ``key=value`` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
+    data = _merge(data, parse_overrides(list(overrides)))
+    return _build(SkydockConfig, data, "")
+
+
+def with_overrides(cfg: SkydockConfig, overrides: Mapping[str, Any]) -> SkydockConfig:
+    """A copy of ``cfg`` with dotted-key values replaced (validated)."""
+    nested: dict[str, Any] = {}
+    for key, value in overrides.items():
+        node = nested
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return _build(SkydockConfig, _merge(to_dict(cfg), nested), "")
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(v)
+
+
+def to_toml(cfg: Any) -> str:
+    """Serialise the resolved config as TOML (readable back by :func:`load_config`)."""
+    lines: list[str] = []
+
+    def emit(obj: Any, prefix: str) -> None:
+        scalars = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj)]
+        leaf = [(n, v) for n, v in scalars if not dataclasses.is_dataclass(v)]
+        if prefix and leaf:
+            lines.append(f"[{prefix}]")
+        for n, v in leaf:
+            lines.append(f"{n} = {_toml_value(v)}")
+        if leaf:
+            lines.append("")
+        for n, v in scalars:
+            if dataclasses.is_dataclass(v):
+                emit(v, f"{prefix}.{n}" if prefix else n)
+
+    emit(cfg, "")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def parameter_reference(cfg: SkydockConfig | None = None) -> str:
+    """Markdown table of every parameter: name, unit, default, allowed range, paper section."""
+    cfg = cfg or SkydockConfig()
+    rows = [
+        "# Parameter reference",
+        "",
+        "Generated from the config tree by `skydock docs`; do not edit by hand.",
+        "Paper section `(choice)` marks a value the paper does not give; the description says why it was chosen.",
+        "",
+        "| key | unit | default | allowed | paper section | description |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, f, value in iter_params(cfg):
+        m = f.metadata
+        rows.append(
+            f"| `{key}` | {m.get('unit', '')} | `{_toml_value(value)}` | {_range_text(m)} | "
+            f"{m.get('paper', CHOICE)} | {m.get('doc', '').replace('|', '/')} |"
+        )
+    return "\n".join(rows) + "\n"

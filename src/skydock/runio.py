@@ -1,0 +1,94 @@
+"""Run folders and atomic writes.
+
+Every command writes into a run folder: the resolved config, ``metrics.json``, figures
+and logs. Each file is written to a temporary name in the same folder and renamed, so a
+crash never leaves a half-written result. An existing run folder with results is not
+overwritten without ``force``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from skydock.errors import SkydockError
+
+
+def _default(o: Any) -> Any:
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        np = None  # type: ignore[assignment]
+    if np is not None:
+        if isinstance(o, np.integer):
+            return int(o)
+        if isinstance(o, np.floating):
+            return float(o)
+        if isinstance(o, np.bool_):
+            return bool(o)
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    if hasattr(o, "value"):  # enums
+        return o.value
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _clean(o: Any) -> Any:
+    """Replace non-finite floats by None so the JSON is standard."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file and rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> Path:
+    text = json.dumps(_clean(json.loads(json.dumps(obj, default=_default))), indent=2, sort_keys=False)
+    return write_text_atomic(path, text + "\n")
+
+
+def save_figure_atomic(fig: Any, path: str | Path, dpi: int = 120) -> Path:
+    """Save a matplotlib figure as PNG atomically."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def prepare_run_dir(path: str | Path, force: bool = False, marker: str = "metrics.json") -> Path:
+    """Create the run folder; refuse to reuse one holding ``marker`` unless ``force``."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise SkydockError(f"output path {path} exists and is not a folder")
+    if (path / marker).exists() and not force:
+        raise SkydockError(f"output folder {path} already holds results ({marker}); use --force to overwrite")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
