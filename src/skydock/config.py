@@ -279,6 +279,13 @@ class CarrierMotionConfig:
     accel_correlation_time_s: float = param(
         2.0, unit="s", lo=0.01, hi=100.0, doc="Correlation time of the carrier acceleration."
     )
+    velocity_hold_time_s: float = param(
+        3.0,
+        unit="s",
+        lo=0.1,
+        hi=100.0,
+        doc="The carrier's position hold pulls its velocity perturbation back with this time constant.",
+    )
     vertical_velocity_sigma_m_s: float = param(
         0.03, unit="m/s", lo=0.0, hi=2.0, doc="Std of the carrier's altitude-hold velocity wander."
     )
@@ -611,6 +618,9 @@ class PDConfig:
     kp_z_1_s: float = param(0.8, unit="1/s", lo=0.0, hi=20.0, doc="Vertical proportional gain on the estimated gap.")
     vz_max_m_s: float = param(0.6, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed limit.")
     descend_radius_m: float = param(0.3, unit="m", lo=0.0, hi=5.0, doc="Descend only within this estimated radius.")
+    vz_min_m_s: float = param(
+        0.1, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed added to k_pz * gap so the child reaches the deck."
+    )
 
 
 @dataclass(frozen=True)
@@ -632,11 +642,26 @@ class AutonomyConfig:
 class TerminalSimConfig:
     """Batched terminal-recovery simulator."""
 
+    carrier_agl_m: float = param(
+        7.6,
+        unit="m",
+        lo=0.5,
+        hi=500.0,
+        paper="Experiment 1",
+        doc="Carrier height above ground: where the child's range beam misses the deck it reads the ground this far below.",
+    )
     use_blend: bool = param(
         False,
         unit="-",
         paper=SEC_GATE,
         doc="Apply the 85/15 lateral blend (the paper uses it in the rigid-body transfer, not in training).",
+    )
+    prefetch_min_envs: int = param(
+        1024,
+        unit="envs",
+        lo=1,
+        hi=10**9,
+        doc="From this batch size on, the next step's noise is drawn on a worker thread while the current step runs.",
     )
     gate_enabled: bool = param(True, unit="-", paper=SEC_GATE, doc="Supervise descent with the safety gate.")
 

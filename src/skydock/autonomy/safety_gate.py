@@ -1,0 +1,89 @@
+"""Deterministic safety gate, independent of the policy (paper, "Safety gate control").
+
+Four conditions are evaluated every navigation step:
+
+1. lateral alignment  r_xy < r_gate
+2. estimate freshness tau_V < tau_max
+3. carrier tilt       |roll|, |pitch| < tilt_max
+4. relative speed     |v_z| < vz_max and v_xy < vxy_max
+
+Descent is authorised only after all four have held continuously for ``dwell_s``. Any
+failure withdraws authorisation at once (and restarts the dwell): the child then holds
+its height until all recover. Below ``gate_height_m`` the vertical command may not
+descend without authorisation; above it the child may descend, but not past the gate
+height.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydock.config import GateConfig
+
+CONDITION_NAMES = ("lateral", "fresh", "tilt", "speed")
+
+
+@dataclass
+class GateStatus:
+    conditions: np.ndarray  # (N, 4) bool, in CONDITION_NAMES order
+    all_ok: np.ndarray  # (N,) bool
+    authorized: np.ndarray  # (N,) bool: descent below the gate height allowed
+    dwell_steps: np.ndarray  # (N,) consecutive steps with all conditions true
+
+
+def gate_conditions(
+    r_xy_m: np.ndarray,
+    tau_v_s: np.ndarray,
+    carrier_tilt_rad: np.ndarray,
+    v_rel_z_m_s: np.ndarray,
+    v_rel_xy_m_s: np.ndarray,
+    cfg: GateConfig,
+) -> np.ndarray:
+    """(N, 4) truth table of the four conditions; ``carrier_tilt_rad`` is (N, 2) roll, pitch."""
+    tilt_max = math.radians(cfg.tilt_max_deg)
+    out = np.empty((r_xy_m.shape[0], 4), dtype=bool)
+    out[:, 0] = r_xy_m < cfg.r_gate_m
+    out[:, 1] = tau_v_s < cfg.tau_max_s
+    out[:, 2] = (np.abs(carrier_tilt_rad[:, 0]) < tilt_max) & (np.abs(carrier_tilt_rad[:, 1]) < tilt_max)
+    out[:, 3] = (np.abs(v_rel_z_m_s) < cfg.vz_max_m_s) & (v_rel_xy_m_s < cfg.vxy_max_m_s)
+    return out
+
+
+class SafetyGate:
+    """Batched gate with dwell counting (in whole control steps)."""
+
+    def __init__(self, n: int, cfg: GateConfig, dt_s: float) -> None:
+        self.cfg = cfg
+        # steps needed so that the conditions have held for at least dwell_s
+        self.required_steps = max(math.ceil(cfg.dwell_s / dt_s - 1e-9), 0)
+        self.dwell_steps = np.zeros(n, dtype=np.int64)
+        self.authorized = np.zeros(n, dtype=bool)
+
+    def reset(self, idx: np.ndarray) -> None:
+        self.dwell_steps[idx] = 0
+        self.authorized[idx] = False
+
+    def update(self, conditions: np.ndarray) -> GateStatus:
+        """Advance with this step's (N, 4) condition table."""
+        all_ok: np.ndarray = np.asarray(conditions.all(axis=1))
+        self.dwell_steps = np.where(all_ok, self.dwell_steps + 1, 0)
+        # dwell_steps counts this step too: k steps true span (k - 1) periods + this one
+        self.authorized = all_ok & (self.dwell_steps > self.required_steps)
+        return GateStatus(conditions, all_ok, self.authorized.copy(), self.dwell_steps.copy())
+
+
+def supervise_vertical(
+    v_rel_z_cmd_m_s: np.ndarray, gap_hat_m: np.ndarray, authorized: np.ndarray, cfg: GateConfig
+) -> np.ndarray:
+    """Apply the gate to the commanded relative vertical velocity (m/s, up positive).
+
+    Without authorisation: below the gate height no descent at all (hold); above it,
+    descent is limited to ``approach_gain * (gap - gate_height)`` so the child settles
+    at the gate height instead of crossing it.
+    """
+    above = gap_hat_m - cfg.gate_height_m
+    floor = np.minimum(-cfg.approach_gain_1_s * above, 0.0)
+    return np.where(authorized, v_rel_z_cmd_m_s, np.maximum(v_rel_z_cmd_m_s, floor))

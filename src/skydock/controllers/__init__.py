@@ -1,0 +1,7 @@
+"""Controllers with the interface of a policy: observation (N, 12) in, action (N, 3) in [-1, 1] out."""
+
+from skydock.controllers.base import Controller
+from skydock.controllers.pd import PDController
+from skydock.controllers.teacher import TeacherController
+
+__all__ = ["Controller", "PDController", "TeacherController"]

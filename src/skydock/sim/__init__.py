@@ -1,0 +1,1 @@
+"""Worlds that produce measurements and consume velocity references."""
