@@ -93,7 +93,7 @@ class RelativeStateEstimator:
 
         if cfg.latency_compensation:
             src = (self._k - np.minimum(marker_age_steps, self.depth - 1)) % self.depth
-            ref_xy = self._hist[src, self._rows]
+            ref_xy = self._hist.reshape(-1, 2)[src * self._hist.shape[1] + self._rows]
         else:
             ref_xy = f[:, :2]
         innov_xy = marker_e_xy_m - ref_xy - self.c[:, :2]

@@ -68,7 +68,7 @@ class SafetyGate:
 
     def update(self, conditions: np.ndarray) -> GateStatus:
         """Advance with this step's (N, 4) condition table."""
-        all_ok: np.ndarray = np.asarray(conditions.all(axis=1))
+        all_ok = conditions[:, 0] & conditions[:, 1] & conditions[:, 2] & conditions[:, 3]
         self.dwell_steps = np.where(all_ok, self.dwell_steps + 1, 0)
         # dwell_steps counts this step too: k steps true span (k - 1) periods + this one
         self.authorized = all_ok & (self.dwell_steps > self.required_steps)

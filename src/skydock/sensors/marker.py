@@ -27,8 +27,12 @@ def marker_in_view(e_rel_W_m: np.ndarray, cfg: MarkerConfig, cam_axis_W: np.ndar
     ``e_rel_W_m`` (N, 3) is the vector from the camera to the marker in world ENU;
     ``cam_axis_W`` (N, 3) the unit optical axis (default straight down).
     """
-    dist2 = np.einsum("ij,ij->i", e_rel_W_m, e_rel_W_m)
-    along = -e_rel_W_m[:, 2] if cam_axis_W is None else np.einsum("ij,ij->i", e_rel_W_m, cam_axis_W)
+    ex, ey, ez = e_rel_W_m[:, 0], e_rel_W_m[:, 1], e_rel_W_m[:, 2]
+    dist2 = ex * ex + ey * ey + ez * ez
+    if cam_axis_W is None:
+        along = -ez
+    else:
+        along = ex * cam_axis_W[:, 0] + ey * cam_axis_W[:, 1] + ez * cam_axis_W[:, 2]
     cos_half = np.cos(np.deg2rad(cfg.fov_half_angle_deg))
     # along / |e| > cos(half-angle), written without a square root or a division
     in_cone = (along > 0.0) & (along * along > (cos_half * cos_half) * dist2)
@@ -93,10 +97,10 @@ class MarkerDetector:
         slot = self._k % self.depth
         self._val[slot] = e_rel_W_m[:, :2] + self.bias_m + self.cfg.noise_sigma_m * w[0]
         self._ok[slot] = seen
-        src = (self._k - self.latency_steps) % self.depth
-        valid = self._ok[src, self._rows] & (self.steps_since_reset >= self.latency_steps)
-        e_xy = self._val[src, self._rows]
-        e_xy[~valid] = 0.0
+        flat = ((self._k - self.latency_steps) % self.depth) * n + self._rows  # (slot, row) in the flat buffer
+        valid = self._ok.reshape(-1)[flat] & (self.steps_since_reset >= self.latency_steps)
+        e_xy = self._val.reshape(-1, 2)[flat]
+        e_xy *= valid[:, None]
         self._k += 1
         self.steps_since_reset += 1
         self.bias_m += self._walk_std * w[1]

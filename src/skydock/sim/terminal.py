@@ -259,7 +259,7 @@ class TerminalRecoverySim:
         self.tilt[idx] = self.tilt_static[idx] + self.tilt_amp[idx] * np.sin(self.tilt_phase[idx])
         gust = c.disturbances.gust
         gr = self.rng["gust/reset"]
-        sig: np.ndarray = d * gust.sigma_max_n * gr.random(k)
+        sig = np.asarray(d * gust.sigma_max_n * gr.random(k))
         frac = np.array([1.0, 1.0, gust.vertical_fraction])
         self.gust_C.reset(idx, sig[:, None] * frac, gr.standard_normal((k, 3)))
         self.gust_M.reset(idx, sig[:, None] * frac, gr.standard_normal((k, 3)))
@@ -364,7 +364,7 @@ class TerminalRecoverySim:
         success = running & (gap <= sc.seated_corridor_m) & on_deck & envelope
         crash = running & ~success & (gap <= 0.0) & on_deck
         left = running & ~success & (((gap < 0.0) & ~on_deck) | (r > sc.abort_radius_m) | (gap > sc.abort_height_m))
-        finite = np.isfinite(self.p_C.sum(axis=1) + self.v_C.sum(axis=1))  # NaN/inf propagate
+        finite = np.isfinite(r + gap + vxy + vz)  # NaN/inf in any child state propagate here
         fault = running & ~finite
         outcome = np.zeros(n, dtype=np.int64)
         outcome[left] = Outcome.LEFT_DECK
@@ -408,7 +408,7 @@ class TerminalRecoverySim:
             "planar_error": -w.planar_error * r,
             "planar_speed": -w.planar_speed * vxy,
             "height_error": -w.height_error * np.abs(gap),
-            "action_effort": -w.action_effort * (a * a).sum(axis=1),
+            "action_effort": -w.action_effort * (a[:, 0] ** 2 + a[:, 1] ** 2 + a[:, 2] ** 2),
             "closing_rate": w.closing_rate * np.clip(rho, -1.0, 1.0),
             "visibility": w.visibility * est.s_v,
             "success": w.success_bonus * success.astype(F),

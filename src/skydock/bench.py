@@ -1,0 +1,73 @@
+"""Throughput measurements (printed as JSON by ``skydock bench`` and ``benchmarks/``).
+
+Speeds are measured in one process, one after the other, and reported with the
+machine's core count; compare them as ratios measured in the same run.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from typing import Any
+
+import numpy as np
+
+from skydock.config import SkydockConfig
+from skydock.controllers import TeacherController
+from skydock.sim.terminal import TerminalRecoverySim
+
+
+def terminal_throughput(
+    n_envs: int, cfg: SkydockConfig, seconds: float = 1.0, repeats: int = 3, with_teacher: bool = False
+) -> dict[str, Any]:
+    """Env-steps/s of the batched terminal simulator (auto-reset on, training settings).
+
+    The actions are the teacher's when ``with_teacher`` (controller cost included), else a
+    fixed descent command (simulator cost only). Best and median of ``repeats`` timed
+    windows of at least ``seconds`` each, after a warm-up.
+    """
+    sim = TerminalRecoverySim(n_envs, cfg, seed=12345, track_stats=False)
+    teacher = TeacherController(cfg.autonomy)
+    obs = sim.reset()
+    fixed = np.zeros((n_envs, 3), dtype=np.float32)
+    fixed[:, 2] = -0.3
+    for _ in range(20):
+        obs = sim.step(teacher.act(obs) if with_teacher else fixed).obs
+    rates = []
+    for _ in range(repeats):
+        steps = 0
+        t0 = time.perf_counter()
+        while True:
+            for _ in range(20):
+                obs = sim.step(teacher.act(obs) if with_teacher else fixed).obs
+            steps += 20
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                break
+        rates.append(steps * n_envs / elapsed)
+    sim.close()
+    return {
+        "n_envs": n_envs,
+        "with_teacher": with_teacher,
+        "env_steps_per_s_best": round(max(rates)),
+        "env_steps_per_s_median": round(float(np.median(rates))),
+        "simulated_s_per_s_best": round(max(rates) * cfg.timing.control_dt_s, 1),
+    }
+
+
+def machine_info() -> dict[str, Any]:
+    return {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
+
+
+def run_terminal_bench(cfg: SkydockConfig, seconds: float = 1.0) -> dict[str, Any]:
+    """The ``skydock bench`` report for the terminal simulator, with the targets."""
+    targets = {128: 300_000, 4096: 2_000_000}
+    results = []
+    for n, target in targets.items():
+        r = terminal_throughput(n, cfg, seconds=seconds)
+        r["target_env_steps_per_s"] = target
+        r["meets_target"] = r["env_steps_per_s_best"] >= target
+        results.append(r)
+        results.append(terminal_throughput(n, cfg, seconds=seconds, with_teacher=True))
+    return {"benchmark": "terminal_simulator", "machine": machine_info(), "results": results}

@@ -1,0 +1,53 @@
+"""``skydock bench``, ``skydock docs`` and ``skydock config``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from skydock.cli import add_config_arguments
+from skydock.config import load_config, parameter_reference, to_toml
+from skydock.runio import write_text_atomic
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from skydock.bench import run_terminal_bench
+
+    cfg = load_config(args.config, args.overrides)
+    report = run_terminal_bench(cfg, seconds=args.seconds)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def _docs(args: argparse.Namespace) -> int:
+    text = parameter_reference(load_config(args.config, args.overrides))
+    if args.out == "-":
+        sys.stdout.write(text)
+    else:
+        write_text_atomic(Path(args.out), text)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _config(args: argparse.Namespace) -> int:
+    sys.stdout.write(to_toml(load_config(args.config, args.overrides)))
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("bench", help="measure simulator throughput; prints JSON")
+    add_config_arguments(p)
+    p.add_argument("--seconds", type=float, default=1.0, help="length of each timed window (s)")
+    p.set_defaults(func=_bench)
+
+    p = sub.add_parser("docs", help="write the parameter reference generated from the config tree")
+    add_config_arguments(p)
+    p.add_argument("--out", default="docs/parameters.md", help="output Markdown file, or - for stdout")
+    p.set_defaults(func=_docs)
+
+    p = sub.add_parser("config", help="print the resolved config as TOML")
+    add_config_arguments(p)
+    p.set_defaults(func=_config)
