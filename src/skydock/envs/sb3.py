@@ -77,7 +77,8 @@ class SB3TerminalVecEnv(VecEnv):
         self.sim.close()
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self.sim, attr_name) for _ in self._get_indices(indices)]
+        value = getattr(self.sim, attr_name, None) if attr_name == "render_mode" else getattr(self.sim, attr_name)
+        return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self.sim, attr_name, value)
