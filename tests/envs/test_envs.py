@@ -71,7 +71,7 @@ def test_sb3_adapter_marks_time_limit_truncation() -> None:
     venv = SB3TerminalVecEnv(TerminalRecoverySim(4, cfg, seed=0))
     venv.reset()
     for _ in range(10):
-        obs, rew, dones, infos = venv.step(np.zeros((4, 3), dtype=np.float32))
+        _obs, _rew, dones, infos = venv.step(np.zeros((4, 3), dtype=np.float32))
     assert dones.all()
     for info in infos:
         assert info["TimeLimit.truncated"] is True
