@@ -596,16 +596,28 @@ class BlendConfig:
 
 @dataclass(frozen=True)
 class TeacherConfig:
-    """Stabilising velocity-feedback teacher (the warm-start expert)."""
+    """Stabilising velocity-feedback teacher (the warm-start expert); hand-tuned on training seeds."""
 
-    kp_xy_1_s: float = param(1.2, unit="1/s", lo=0.0, hi=20.0, doc="Lateral position gain.")
+    kp_xy_1_s: float = param(4.0, unit="1/s", lo=0.0, hi=20.0, doc="Lateral position gain.")
     kd_xy: float = param(0.2, unit="1", lo=0.0, hi=5.0, doc="Lateral relative-velocity damping.")
     vxy_max_m_s: float = param(1.2, unit="m/s", lo=0.0, hi=20.0, doc="Lateral relative speed limit.")
-    descend_radius_m: float = param(0.35, unit="m", lo=0.0, hi=5.0, doc="Descend only within this estimated radius.")
+    descend_radius_m: float = param(
+        0.12, unit="m", lo=0.0, hi=5.0, doc="Below the gate height, descend only while the estimated radius is inside this."
+    )
+    funnel_slope: float = param(
+        0.5, unit="m/m", lo=0.0, hi=10.0, doc="Above the gate height the allowed radius widens by this per metre of height."
+    )
+    align_softness_m: float = param(
+        0.02, unit="m", lo=1e-3, hi=1.0, doc="Width of the smooth (logistic) descent switch on the radius."
+    )
     approach_descent_m_s: float = param(0.7, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed above the gate height.")
     final_descent_m_s: float = param(0.25, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed below the gate height.")
-    height_gain_1_s: float = param(
-        1.0, unit="1/s", lo=0.0, hi=20.0, doc="Height-proportional slowing near the gate height."
+    height_gain_1_s: float = param(1.0, unit="1/s", lo=0.0, hi=20.0, doc="Height-proportional slowing near the gate height.")
+    vertical_feedback: float = param(
+        2.0, unit="1", lo=0.0, hi=10.0, doc="Gain on the vertical speed error: rejects the steady wake pull."
+    )
+    climb_gain_1_s: float = param(
+        1.0, unit="1/s", lo=0.0, hi=20.0, doc="Misaligned below the gate height, climb back towards it at this gain times the height deficit."
     )
 
 

@@ -2,6 +2,7 @@
 
 from skydock.controllers.base import Controller
 from skydock.controllers.pd import PDController
+from skydock.controllers.policy import MLPPolicy, load_policy
 from skydock.controllers.teacher import TeacherController
 
-__all__ = ["Controller", "PDController", "TeacherController"]
+__all__ = ["Controller", "MLPPolicy", "PDController", "TeacherController", "load_policy"]

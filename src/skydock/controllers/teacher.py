@@ -1,10 +1,13 @@
 """Stabilising velocity-feedback teacher: the expert the policy is warm-started from.
 
-Lateral: relative velocity command k_p * e_hat_xy (saturated), with damping on the
-measured relative velocity. Vertical: a height schedule, descending inside an approach
-funnel above the gate height and slowly below it, with velocity feedback on the child's
-measured vertical speed so that a steady disturbance (the carrier wake) is largely
-rejected. It reads only the observation.
+Lateral: relative velocity command k_p * e_hat_xy - k_d * v_rel_xy, saturated.
+Vertical: a height schedule (fast above the gate height, slowing towards it, slow
+below it), switched on smoothly (logistic in the radius) only inside an approach funnel
+that narrows to ``descend_radius`` at the gate height, with feedback on the child's
+measured vertical speed so that the steady carrier-wake pull is largely rejected.
+Misaligned below the gate height, it climbs back towards the gate height (retry).
+Every piece is continuous so that a small MLP can imitate it. It reads only the
+observation.
 """
 
 from __future__ import annotations
@@ -23,9 +26,8 @@ def _saturate(v: np.ndarray, vmax: float) -> np.ndarray:
 class TeacherController:
     name = "teacher"
 
-    def __init__(self, cfg: AutonomyConfig, vertical_feedback: float = 2.0) -> None:
+    def __init__(self, cfg: AutonomyConfig) -> None:
         self.cfg = cfg
-        self.kv_z = vertical_feedback
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         t, a, g = self.cfg.teacher, self.cfg.action, self.cfg.gate
@@ -38,11 +40,16 @@ class TeacherController:
         cmd_xy = _saturate(t.kp_xy_1_s * e[:, :2] - t.kd_xy * v_rel_xy, t.vxy_max_m_s)
 
         above = gap - g.gate_height_m
-        funnel = t.descend_radius_m + 0.5 * np.maximum(above, 0.0)
-        approach = -np.minimum(t.approach_descent_m_s, t.height_gain_1_s * above + t.final_descent_m_s)
-        target_vz = np.where(above > 0.0, approach, -t.final_descent_m_s)
-        target_vz = np.where(r < funnel, target_vz, 0.0)
-        cmd_z = target_vz + self.kv_z * (target_vz - v_c[:, 2])
+        allowed_r = t.descend_radius_m + t.funnel_slope * np.maximum(above, 0.0)
+        align = 0.5 * (1.0 + np.tanh((allowed_r - r) / (2.0 * t.align_softness_m)))  # logistic
+        schedule = np.where(
+            above > 0.0,
+            -np.minimum(t.approach_descent_m_s, t.height_gain_1_s * above + t.final_descent_m_s),
+            -t.final_descent_m_s,
+        )
+        climb = t.climb_gain_1_s * np.maximum(-above, 0.0)  # back up towards the gate height
+        target_vz = align * schedule + (1.0 - align) * climb
+        cmd_z = target_vz + t.vertical_feedback * (target_vz - v_c[:, 2])
 
         out = np.empty((o.shape[0], 3))
         out[:, 0] = cmd_xy[:, 0] / a.scale_xy_m_s

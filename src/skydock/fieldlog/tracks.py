@@ -9,7 +9,9 @@ normalised thrust, magnetic-field norm (gauss), tilt (rad), NED vertical acceler
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +55,11 @@ class Track:
     landed: Series | None = None
     start_t: float = 0.0
     end_t: float = 0.0
+    t0_boot_s: float = 0.0
+
+    def common(self, t_boot_s: np.ndarray) -> np.ndarray:
+        """Boot seconds of this vehicle -> common time axis (s)."""
+        return boot_to_common(self.clock, self.utc0_s, self.t0_boot_s)(t_boot_s)
 
     @property
     def has_position(self) -> bool:
@@ -68,10 +75,11 @@ class Track:
         return stamp.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
-def boot_to_common(clock: UtcClock | None, utc0_s: float | None, t0_boot_s: float):
+def boot_to_common(clock: UtcClock | None, utc0_s: float | None, t0_boot_s: float) -> Callable[[Any], np.ndarray]:
     """Map boot seconds to the common axis: via UTC when both are known, else relative to ``t0_boot_s``."""
     if clock is not None and utc0_s is not None:
-        return lambda t: clock.to_utc_s(t) - utc0_s
+        c, u0 = clock, utc0_s
+        return lambda t: np.asarray(c.to_utc_s(t) - u0)
     return lambda t: np.asarray(t, dtype=np.float64) - t0_boot_s
 
 
@@ -85,7 +93,7 @@ def build_track(
 ) -> Track:
     """Put one vehicle's signals on the common axis; GNSS N/E about ``ref`` when given."""
     conv = boot_to_common(clock, utc0_s, log.start_s)
-    tr = Track(log.role, log, clock, utc0_s)
+    tr = Track(log.role, log, clock, utc0_s, t0_boot_s=log.start_s)
     tr.start_t, tr.end_t = float(conv(log.start_s)), float(conv(log.end_s))
     if ref is not None and log.gps is not None:
         ok = valid_fixes(log.gps, cfg)

@@ -1,0 +1,448 @@
+"""Mission events from the logs: take-off, child release, docking, landing -- each with its evidence.
+
+**Release and docking** are found in the carrier's thrust, as in the paper ("the carrier
+thrust trace shows a clear transient around B"; "the increased stack mass after docking
+produces a visible thrust step"):
+
+1. The carrier's normalised thrust is made mass-proportional, ``s = T cos(tilt) / (1 - a_D/g)``
+   (``a_D`` NED vertical acceleration), so climbs, descents and bank angles do not look like a
+   payload change; bin means on a uniform grid (``detector_rate_hz``), rolling median
+   (``smoothing_s``); samples with the carrier below ``min_airborne_agl_m`` are left out.
+2. Step statistic ``r(t) = median(s, [t+g, t+g+W]) / median(s, [t-g-W, t-g]) - 1`` with
+   ``W = step_window_s``, ``g = step_guard_s``. Release candidates are local minima with
+   ``r <= -thrust_step_min_rel``, docking candidates local maxima with ``r >= +thrust_step_min_rel``
+   (the child's weight leaves or joins the stack: -m_child/m_stack, +m_child/m_carrier).
+3. Each candidate's time is refined to the best two-level split of ``s`` around it.
+4. Corroboration from the child (when its log is given): its thrust rises at release and falls
+   at docking (``child_thrust_change_min``); its downward range leaves / returns below
+   ``docked_range_max_m``; its position relative to the carrier moves away by
+   ``separation_confirm_m`` within ``confirm_window_s`` after release, and is docked after
+   docking (horizontal separation <= ``docked_horizontal_max_m``, std <= ``docked_rel_std_max_m``).
+   A candidate is accepted when ``min_corroborations`` of the available checks pass (capped at
+   the number available). The accepted release is the strongest such step; docking the strongest
+   accepted rise at least ``min_independent_flight_s`` after release.
+
+**Take-off and landing** are the carrier's first rise above and last fall below
+``takeoff_agl_m`` of its ground-referenced AGL. Labels: ``labels[0..3]`` = take-off, release,
+docking, landing (paper: A-D, M-P). Magnetic-field norm, carrier range, land detector and
+logged messages near an event are recorded as information, not used for the decision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from skydock.fieldlog.config import FieldLogConfig
+from skydock.fieldlog.sync import bin_mean, fill_short_gaps, interp_gapped, rolling_median, window_median
+from skydock.fieldlog.tracks import RelativeGrid, Series, Track
+
+G_M_S2 = 9.80665
+KINDS = ("takeoff", "release", "docking", "landing")
+
+
+@dataclass
+class Event:
+    """One detected event: kind, label, common time ``t_s`` (s), UTC and evidence."""
+
+    kind: str
+    label: str
+    t_s: float
+    utc: str | None
+    confirmed: bool
+    detected_by: str
+    evidence: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "label": self.label,
+            "t_s": self.t_s,
+            "utc": self.utc,
+            "confirmed": self.confirmed,
+            "detected_by": self.detected_by,
+            "evidence": self.evidence,
+        }
+
+
+@dataclass
+class StepSignal:
+    """The carrier's mass-proportional thrust on the detector grid and its step statistic."""
+
+    t: np.ndarray
+    raw: np.ndarray  # bin means (NaN where not airborne or no data)
+    smooth: np.ndarray
+    rel_step: np.ndarray  # r(t)
+    before: np.ndarray
+    after: np.ndarray
+    compensation: list[str]
+
+
+def _on_grid(series: Series | None, t: np.ndarray, dt: float) -> np.ndarray | None:
+    if series is None:
+        return None
+    tt, v = series
+    b = bin_mean(tt, v, float(t[0]), dt, t.size)
+    b = fill_short_gaps(b, max_gap=int(round(1.0 / dt)))
+    return b
+
+
+def mass_signal(carrier: Track, cfg: FieldLogConfig) -> StepSignal | None:
+    """Mass-proportional carrier thrust on a uniform grid, and the step statistic r(t)."""
+    if carrier.thrust is None or carrier.thrust[0].size < 10:
+        return None
+    ec, tc = cfg.events, cfg.thrust
+    dt = 1.0 / ec.detector_rate_hz
+    t_lo, t_hi = float(carrier.thrust[0][0]), float(carrier.thrust[0][-1])
+    n = int(np.floor((t_hi - t_lo) / dt)) + 1
+    if n < 10:
+        return None
+    t = t_lo + dt * np.arange(n)
+    raw = _on_grid(carrier.thrust, t, dt)
+    assert raw is not None
+    comp: list[str] = []
+    if tc.compensate_tilt and carrier.tilt is not None:
+        tilt = _on_grid(carrier.tilt, t, dt)
+        if tilt is not None and np.isfinite(tilt).mean() > 0.5:
+            raw = raw * np.cos(np.where(np.isfinite(tilt), np.clip(tilt, 0.0, 1.2), 0.0))
+            comp.append("tilt")
+    if tc.compensate_vertical_accel and carrier.az is not None:
+        az = _on_grid(carrier.az, t, dt)
+        if az is not None and np.isfinite(az).mean() > 0.5:
+            az = rolling_median(az, max(1, int(round(0.25 / dt))))
+            denom = np.clip(1.0 - np.where(np.isfinite(az), az, 0.0) / G_M_S2, 0.3, 3.0)
+            raw = raw / denom
+            comp.append("vertical acceleration")
+    if carrier.agl_t.size:
+        agl = interp_gapped(carrier.agl_t, carrier.agl_m, t, max(cfg.gnss.max_gap_s, 2 * dt))
+        raw = np.where(agl >= ec.min_airborne_agl_m, raw, np.nan)
+    smooth = rolling_median(raw, max(1, int(round(ec.smoothing_s / dt))))
+    w = max(1, int(round(ec.step_window_s / dt)))
+    g = int(round(ec.step_guard_s / dt))
+    before = np.full(n, np.nan)
+    after = np.full(n, np.nan)
+    if n > w:
+        win = np.lib.stride_tricks.sliding_window_view(smooth, w)
+        valid = np.isfinite(win).sum(axis=1)
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(win, axis=1)
+        med[valid < 0.5 * w] = np.nan  # M[j] = median of smooth[j : j + w]
+        idx = np.arange(n)
+        jb, ja = idx - g - w, idx + g
+        okb = jb >= 0
+        oka = ja <= n - w
+        before[okb] = med[jb[okb]]
+        after[oka] = med[ja[oka]]
+    with np.errstate(all="ignore"):
+        rel = np.where(before > 0.02, after / before - 1.0, np.nan)
+    return StepSignal(t, raw, smooth, rel, before, after, comp)
+
+
+def _local_extrema(r: np.ndarray, threshold: float, sign: int, half_width: int) -> list[int]:
+    """Indices where ``sign * r >= threshold`` and ``sign * r`` is the maximum within ``half_width``."""
+    x = np.where(np.isfinite(r), sign * r, -np.inf)
+    out: list[int] = []
+    cand = np.flatnonzero(x >= threshold)
+    for i in cand:
+        lo, hi = max(0, i - half_width), min(x.size, i + half_width + 1)
+        if x[i] >= x[lo:hi].max() and (not out or i - out[-1] > half_width):
+            out.append(int(i))
+    return out
+
+
+def _refine(sig: StepSignal, i: int, half: int) -> float:
+    """Time of the best two-level split of the raw signal within ``i +- half`` samples."""
+    lo, hi = max(0, i - half), min(sig.t.size, i + half + 1)
+    x = sig.raw[lo:hi]
+    t = sig.t[lo:hi]
+    ok = np.isfinite(x)
+    x, t = x[ok], t[ok]
+    if x.size < 6:
+        return float(sig.t[i])
+    c1 = np.cumsum(x)
+    c2 = np.cumsum(x * x)
+    k = np.arange(1, x.size)
+    n1, n2 = k, x.size - k
+    s1, s2 = c1[:-1], c1[-1] - c1[:-1]
+    q1, q2 = c2[:-1], c2[-1] - c2[:-1]
+    sse = (q1 - s1**2 / n1) + (q2 - s2**2 / n2)
+    j = int(np.argmin(sse[2:-2])) + 3 if sse.size > 5 else int(np.argmin(sse)) + 1
+    return float(0.5 * (t[j - 1] + t[j]))
+
+
+def _check(value: float | None, threshold: float, passed: bool | None, unit: str, **extra: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {"value": value, "threshold": threshold, "unit": unit, "pass": passed}
+    d.update(extra)
+    return d
+
+
+def _unavailable(reason: str) -> dict[str, Any]:
+    return {"available": False, "reason": reason}
+
+
+def _series_window_change(series: Series | None, t: float, w: float, g: float) -> tuple[float, float]:
+    if series is None:
+        return float("nan"), float("nan")
+    tt, v = series
+    return window_median(tt, v, t - g - w, t - g), window_median(tt, v, t + g, t + g + w)
+
+
+def _child_checks(
+    kind: str, t: float, child: Track | None, grid: RelativeGrid | None, cfg: FieldLogConfig
+) -> dict[str, dict[str, Any]]:
+    ec = cfg.events
+    w, g = ec.step_window_s, ec.step_guard_s
+    checks: dict[str, dict[str, Any]] = {}
+    if child is None:
+        return checks
+    # 1. child thrust
+    b, a = _series_window_change(child.thrust, t, w, g)
+    if np.isfinite(a) and np.isfinite(b):
+        change = a - b
+        ok = change >= ec.child_thrust_change_min if kind == "release" else change <= -ec.child_thrust_change_min
+        thr = ec.child_thrust_change_min if kind == "release" else -ec.child_thrust_change_min
+        checks["child_thrust_change"] = _check(change, thr, bool(ok), "1 (normalised)", before=b, after=a)
+    else:
+        checks["child_thrust_change"] = _unavailable("child log has no thrust around the event")
+    # 2. child downward range
+    if child.distance is not None and child.distance[0].size:
+        tt, d = child.distance
+        if kind == "release":
+            before = window_median(tt, d, t - g - w, t - g)
+            k = (tt >= t + g) & (tt <= t + ec.confirm_window_s)
+            after_max = float(np.max(d[k])) if k.any() else float("nan")
+            if np.isfinite(before) and np.isfinite(after_max):
+                ok = before <= ec.docked_range_max_m < after_max
+                checks["child_range"] = _check(
+                    before, ec.docked_range_max_m, bool(ok), "m", after_max_m=after_max, rule="before <= thr < after"
+                )
+            else:
+                checks["child_range"] = _unavailable("no valid child range samples around the event")
+        else:
+            after = window_median(tt, d, t + g, t + g + w)
+            k = (tt >= t - ec.confirm_window_s) & (tt <= t - g)
+            before_max = float(np.max(d[k])) if k.any() else float("nan")
+            if np.isfinite(after) and np.isfinite(before_max):
+                ok = after <= ec.docked_range_max_m < before_max
+                checks["child_range"] = _check(
+                    after, ec.docked_range_max_m, bool(ok), "m", before_max_m=before_max, rule="after <= thr < before"
+                )
+            else:
+                checks["child_range"] = _unavailable("no valid child range samples around the event")
+    else:
+        checks["child_range"] = _unavailable("child log has no distance_sensor")
+    # 3. relative position (needs both vehicles in the shared GNSS frame)
+    if grid is not None and grid.t.size:
+        rel = grid.rel()
+        sep = grid.horizontal_sep_m
+        if kind == "release":
+            kb = (grid.t >= t - g - w) & (grid.t <= t - g) & np.isfinite(rel).all(axis=1)
+            ka = (grid.t >= t + g) & (grid.t <= t + ec.confirm_window_s) & np.isfinite(rel).all(axis=1)
+            if kb.any() and ka.any():
+                r0 = np.median(rel[kb], axis=0)
+                departure = float(np.max(np.linalg.norm(rel[ka] - r0, axis=1)))
+                sep0 = float(np.median(sep[kb]))
+                ok = departure >= ec.separation_confirm_m and sep0 <= ec.docked_horizontal_max_m
+                checks["relative_position"] = _check(
+                    departure,
+                    ec.separation_confirm_m,
+                    bool(ok),
+                    "m",
+                    horizontal_separation_before_m=sep0,
+                    rule="moves >= thr from its docked value; docked before",
+                )
+            else:
+                checks["relative_position"] = _unavailable(
+                    "no synchronised positions of both vehicles around the event"
+                )
+        else:
+            ka = (grid.t >= t + g) & (grid.t <= t + g + w) & np.isfinite(sep)
+            if ka.sum() >= 2:
+                sep_a = float(np.median(sep[ka]))
+                std_a = float(np.linalg.norm(np.std(rel[ka][:, :2], axis=0)))
+                ok = sep_a <= ec.docked_horizontal_max_m and std_a <= ec.docked_rel_std_max_m
+                checks["relative_position"] = _check(
+                    sep_a,
+                    ec.docked_horizontal_max_m,
+                    bool(ok),
+                    "m",
+                    relative_std_m=std_a,
+                    std_threshold_m=ec.docked_rel_std_max_m,
+                    rule="horizontal separation and its std after docking below thresholds",
+                )
+            else:
+                checks["relative_position"] = _unavailable("no synchronised positions of both vehicles after the event")
+    else:
+        checks["relative_position"] = _unavailable("no synchronised GNSS positions of both vehicles")
+    return checks
+
+
+def _information(t: float, carrier: Track, child: Track | None, cfg: FieldLogConfig) -> dict[str, Any]:
+    """Signals recorded near an event but not used for the decision."""
+    w, g = cfg.events.step_window_s, cfg.events.step_guard_s
+    info: dict[str, Any] = {}
+    for name, tr in (("carrier", carrier), ("child", child)):
+        if tr is None:
+            continue
+        b, a = _series_window_change(tr.mag, t, w, g)
+        if np.isfinite(a) and np.isfinite(b):
+            info[f"{name}_mag_norm_change_ga"] = a - b
+        if tr.landed is not None:
+            b, a = _series_window_change(tr.landed, t, w, g)
+            if np.isfinite(a) and np.isfinite(b):
+                info[f"{name}_landed_before_after"] = [b, a]
+    b, a = _series_window_change(carrier.distance, t, w, g)
+    if np.isfinite(a) and np.isfinite(b):
+        info["carrier_range_change_m"] = a - b
+    return info
+
+
+def _messages_near(track: Track, t: float, span_s: float = 5.0) -> list[str]:
+    """Logged strings within ``span_s`` of common time ``t``."""
+    if not track.log.messages:
+        return []
+    tm = track.common(np.array([m[0] for m in track.log.messages]))
+    return [m[1] for m, tt in zip(track.log.messages, tm) if abs(tt - t) <= span_s][:5]
+
+
+@dataclass
+class EventResult:
+    """All events, the candidates that were considered, and the step signal."""
+
+    events: list[Event]
+    candidates: list[dict[str, Any]]
+    step: StepSignal | None
+    notes: list[str]
+
+    def get(self, kind: str) -> Event | None:
+        for e in self.events:
+            if e.kind == kind:
+                return e
+        return None
+
+
+def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None, cfg: FieldLogConfig) -> EventResult:
+    """Take-off, release, docking and landing of the carrier, with their evidence."""
+    ec = cfg.events
+    labels = dict(zip(KINDS, ec.labels))
+    events: list[Event] = []
+    notes: list[str] = []
+    candidates: list[dict[str, Any]] = []
+
+    if carrier.takeoff_t is not None:
+        events.append(
+            Event(
+                "takeoff",
+                labels["takeoff"],
+                carrier.takeoff_t,
+                carrier.utc_iso(carrier.takeoff_t),
+                True,
+                "carrier AGL rises above takeoff_agl_m",
+                {
+                    "carrier_agl_threshold_m": cfg.height.takeoff_agl_m,
+                    "ground_reference": carrier.height.ground_reference if carrier.height else None,
+                    "logged_messages": _messages_near(carrier, carrier.takeoff_t),
+                },
+            )
+        )
+    else:
+        notes.append("no take-off found: the carrier's AGL never exceeds takeoff_agl_m")
+
+    step = mass_signal(carrier, cfg)
+    release: Event | None = None
+    docking: Event | None = None
+    if step is None:
+        notes.append("no carrier thrust to detect release and docking")
+    else:
+        dt = float(step.t[1] - step.t[0])
+        half = int(round((ec.step_window_s + ec.step_guard_s) / dt))
+        n_checks_required = ec.min_corroborations
+
+        def evaluate(kind: str, i: int) -> tuple[Event, int]:
+            t_ev = _refine(step, i, half)
+            r = float(step.rel_step[i])
+            agl = (
+                float(interp_gapped(carrier.agl_t, carrier.agl_m, np.array([t_ev]), 5.0)[0])
+                if carrier.agl_t.size
+                else float("nan")
+            )
+            ev: dict[str, Any] = {
+                "carrier_thrust_step": _check(
+                    r,
+                    (-1 if kind == "release" else 1) * ec.thrust_step_min_rel,
+                    True,
+                    "relative",
+                    before=float(step.before[i]),
+                    after=float(step.after[i]),
+                    compensated_for=step.compensation,
+                    implied_payload_fraction_of_stack=(-r if kind == "release" else r / (1.0 + r)),
+                ),
+                "carrier_agl": _check(agl, ec.min_airborne_agl_m, bool(agl >= ec.min_airborne_agl_m), "m"),
+            }
+            checks = _child_checks(kind, t_ev, child, grid, cfg)
+            avail = [c for c in checks.values() if c.get("available", True)]
+            passed = sum(1 for c in avail if c["pass"])
+            need = min(n_checks_required, len(avail))
+            ev.update(checks)
+            ev["corroboration"] = {"passed": passed, "available": len(avail), "required": need}
+            ev["information"] = _information(t_ev, carrier, child, cfg)
+            ok = bool(ev["carrier_agl"]["pass"]) and passed >= need
+            confirmed = ok and child is not None and len(avail) > 0
+            detected_by = "carrier thrust step" + (
+                f" + {passed}/{len(avail)} child checks" if child is not None else " (no child log: unconfirmed)"
+            )
+            e = Event(kind, labels[kind], t_ev, carrier.utc_iso(t_ev), confirmed, detected_by, ev)
+            return e, int(ok)
+
+        rel_idx = _local_extrema(step.rel_step, ec.thrust_step_min_rel, -1, half)
+        accepted: list[tuple[float, Event]] = []
+        for i in rel_idx:
+            e, ok = evaluate("release", i)
+            candidates.append(
+                {"kind": "release", "t_s": e.t_s, "rel_step": float(step.rel_step[i]), "accepted": bool(ok)}
+            )
+            if ok:
+                accepted.append((-float(step.rel_step[i]), e))
+        if accepted:
+            release = max(accepted, key=lambda p: (p[0], -p[1].t_s))[1]
+            events.append(release)
+            dock_idx = _local_extrema(step.rel_step, ec.thrust_step_min_rel, +1, half)
+            accepted_d: list[tuple[float, Event]] = []
+            for i in dock_idx:
+                if step.t[i] < release.t_s + ec.min_independent_flight_s:
+                    continue
+                e, ok = evaluate("docking", i)
+                candidates.append(
+                    {"kind": "docking", "t_s": e.t_s, "rel_step": float(step.rel_step[i]), "accepted": bool(ok)}
+                )
+                if ok:
+                    accepted_d.append((float(step.rel_step[i]), e))
+            if accepted_d:
+                docking = max(accepted_d, key=lambda p: (p[0], -p[1].t_s))[1]
+                events.append(docking)
+            else:
+                notes.append("no docking found: no accepted rise of the carrier's thrust after release")
+        else:
+            notes.append("no release found: no accepted drop of the carrier's thrust while airborne")
+
+    last = docking or release
+    if carrier.landing_t is not None and (last is None or carrier.landing_t > last.t_s):
+        events.append(
+            Event(
+                "landing",
+                labels["landing"],
+                carrier.landing_t,
+                carrier.utc_iso(carrier.landing_t),
+                True,
+                "carrier AGL falls below takeoff_agl_m for the last time",
+                {"logged_messages": _messages_near(carrier, carrier.landing_t)},
+            )
+        )
+    events.sort(key=lambda e: e.t_s)
+    return EventResult(events, candidates, step, notes)
