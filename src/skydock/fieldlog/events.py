@@ -85,7 +85,7 @@ def _on_grid(series: Series | None, t: np.ndarray, dt: float) -> np.ndarray | No
         return None
     tt, v = series
     b = bin_mean(tt, v, float(t[0]), dt, t.size)
-    b = fill_short_gaps(b, max_gap=int(round(1.0 / dt)))
+    b = fill_short_gaps(b, max_gap=round(1.0 / dt))
     return b
 
 
@@ -111,16 +111,16 @@ def mass_signal(carrier: Track, cfg: FieldLogConfig) -> StepSignal | None:
     if tc.compensate_vertical_accel and carrier.az is not None:
         az = _on_grid(carrier.az, t, dt)
         if az is not None and np.isfinite(az).mean() > 0.5:
-            az = rolling_median(az, max(1, int(round(0.25 / dt))))
+            az = rolling_median(az, max(1, round(0.25 / dt)))
             denom = np.clip(1.0 - np.where(np.isfinite(az), az, 0.0) / G_M_S2, 0.3, 3.0)
             raw = raw / denom
             comp.append("vertical acceleration")
     if carrier.agl_t.size:
         agl = interp_gapped(carrier.agl_t, carrier.agl_m, t, max(cfg.gnss.max_gap_s, 2 * dt))
         raw = np.where(agl >= ec.min_airborne_agl_m, raw, np.nan)
-    smooth = rolling_median(raw, max(1, int(round(ec.smoothing_s / dt))))
-    w = max(1, int(round(ec.step_window_s / dt)))
-    g = int(round(ec.step_guard_s / dt))
+    smooth = rolling_median(raw, max(1, round(ec.smoothing_s / dt)))
+    w = max(1, round(ec.step_window_s / dt))
+    g = round(ec.step_guard_s / dt)
     before = np.full(n, np.nan)
     after = np.full(n, np.nan)
     if n > w:
@@ -311,6 +311,19 @@ def _messages_near(track: Track, t: float, span_s: float = 5.0) -> list[str]:
     return [m[1] for m, tt in zip(track.log.messages, tm) if abs(tt - t) <= span_s][:5]
 
 
+def _land_detector_transitions(track: Track) -> tuple[float | None, float | None]:
+    """First landed -> flying and last flying -> landed transition of ``vehicle_land_detected``."""
+    if track.landed is None or track.landed[0].size < 2:
+        return None, None
+    t, v = track.landed
+    flying = v < 0.5
+    ups = np.flatnonzero(~flying[:-1] & flying[1:]) + 1
+    downs = np.flatnonzero(flying[:-1] & ~flying[1:]) + 1
+    up = float(t[ups[0]]) if ups.size else None
+    down = float(t[downs[-1]]) if downs.size else None
+    return up, down
+
+
 @dataclass
 class EventResult:
     """All events, the candidates that were considered, and the step signal."""
@@ -335,24 +348,29 @@ def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None
     notes: list[str] = []
     candidates: list[dict[str, Any]] = []
 
-    if carrier.takeoff_t is not None:
+    ld_up, ld_down = _land_detector_transitions(carrier)
+    take_t, take_src = carrier.takeoff_t, "carrier AGL leaves the ground (rises above takeoff_agl_m)"
+    if take_t is None and ld_up is not None:
+        take_t, take_src = ld_up, "PX4 land detector (landed -> flying); AGL shows no climb"
+    if take_t is not None:
         events.append(
             Event(
                 "takeoff",
                 labels["takeoff"],
-                carrier.takeoff_t,
-                carrier.utc_iso(carrier.takeoff_t),
+                take_t,
+                carrier.utc_iso(take_t),
                 True,
-                "carrier AGL rises above takeoff_agl_m",
+                take_src,
                 {
                     "carrier_agl_threshold_m": cfg.height.takeoff_agl_m,
                     "ground_reference": carrier.height.ground_reference if carrier.height else None,
-                    "logged_messages": _messages_near(carrier, carrier.takeoff_t),
+                    "land_detector_takeoff_t_s": ld_up,
+                    "logged_messages": _messages_near(carrier, take_t),
                 },
             )
         )
     else:
-        notes.append("no take-off found: the carrier's AGL never exceeds takeoff_agl_m")
+        notes.append("no take-off found: the carrier's AGL never exceeds takeoff_agl_m and no land detector shows one")
 
     step = mass_signal(carrier, cfg)
     release: Event | None = None
@@ -361,7 +379,7 @@ def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None
         notes.append("no carrier thrust to detect release and docking")
     else:
         dt = float(step.t[1] - step.t[0])
-        half = int(round((ec.step_window_s + ec.step_guard_s) / dt))
+        half = round((ec.step_window_s + ec.step_guard_s) / dt)
         n_checks_required = ec.min_corroborations
 
         def evaluate(kind: str, i: int) -> tuple[Event, int]:
@@ -432,16 +450,19 @@ def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None
             notes.append("no release found: no accepted drop of the carrier's thrust while airborne")
 
     last = docking or release
-    if carrier.landing_t is not None and (last is None or carrier.landing_t > last.t_s):
+    land_t, land_src = carrier.landing_t, "carrier AGL returns to the ground (last fall below takeoff_agl_m)"
+    if land_t is None and ld_down is not None and take_t is not None and ld_down > take_t:
+        land_t, land_src = ld_down, "PX4 land detector (flying -> landed); AGL shows no descent"
+    if land_t is not None and (last is None or land_t > last.t_s):
         events.append(
             Event(
                 "landing",
                 labels["landing"],
-                carrier.landing_t,
-                carrier.utc_iso(carrier.landing_t),
+                land_t,
+                carrier.utc_iso(land_t),
                 True,
-                "carrier AGL falls below takeoff_agl_m for the last time",
-                {"logged_messages": _messages_near(carrier, carrier.landing_t)},
+                land_src,
+                {"land_detector_landing_t_s": ld_down, "logged_messages": _messages_near(carrier, land_t)},
             )
         )
     events.sort(key=lambda e: e.t_s)

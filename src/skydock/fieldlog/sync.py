@@ -263,14 +263,26 @@ def _height_signal(log: VehicleLog, cfg: FieldLogConfig) -> tuple[np.ndarray, np
 
 
 def _crossings(t: np.ndarray, h: np.ndarray, level: float) -> tuple[float | None, float | None]:
-    """First upward and last downward crossing of ``level`` by a smoothed ``h``."""
+    """Take-off and landing times of a smoothed height ``h`` (ground = 0).
+
+    Take-off: the first rise above ``level``, moved back to the last sample at or below
+    ``0.2 level`` before it (where the climb began); landing: the last fall below ``level``,
+    moved forward to the first sample at or below ``0.2 level`` after it.
+    """
     above = h > level
     if not above.any():
         return None, None
+    low = h <= 0.2 * level
     i_up = int(np.argmax(above))
-    up = float(t[i_up]) if i_up > 0 else None
+    up: float | None = None
+    if i_up > 0:
+        k = np.flatnonzero(low[:i_up])
+        up = float(t[k[-1]]) if k.size else float(t[i_up])
     i_last = int(above.size - 1 - np.argmax(above[::-1]))
-    down = float(t[i_last + 1]) if i_last + 1 < above.size else None
+    down: float | None = None
+    if i_last + 1 < above.size:
+        k = np.flatnonzero(low[i_last + 1 :])
+        down = float(t[i_last + 1 + k[0]]) if k.size else float(t[i_last + 1])
     return up, down
 
 
@@ -284,7 +296,7 @@ def height_track(log: VehicleLog, cfg: FieldLogConfig, deck_height_m: float = 0.
     if t.size < 2:
         return None
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.1
-    w = max(1, int(round(1.0 / max(dt, 1e-3))))
+    w = max(1, round(1.0 / max(dt, 1e-3)))
     hs = rolling_median(h, w) if t.size > w else h
     g0 = float(np.nanmedian(h[t <= t[0] + hc.ground_window_s]))
     up, _ = _crossings(t, hs - g0, hc.takeoff_agl_m)

@@ -308,7 +308,12 @@ def _quat(roll: np.ndarray, pitch: np.ndarray, yaw: float) -> np.ndarray:
     cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
     cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
     return np.stack(
-        [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy],
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
         axis=1,
     )
 
@@ -427,11 +432,21 @@ def _write_vehicle(
     extra = np.stack([at(truth.mag_extra[:, i], tau) for i in range(3)], axis=1)
     b = b + extra + rng.normal(0.0, tr.mag_sigma_ga, b.shape)
     if mag_topic == "vehicle_magnetometer":
-        w.append("vehicle_magnetometer", {"timestamp": ts, "timestamp_sample": ts, "device_id": 1, "magnetometer_ga": b})
+        w.append(
+            "vehicle_magnetometer", {"timestamp": ts, "timestamp_sample": ts, "device_id": 1, "magnetometer_ga": b}
+        )
     else:
         w.append(
             "sensor_mag",
-            {"timestamp": ts, "timestamp_sample": ts, "device_id": 2, "x": b[:, 0], "y": b[:, 1], "z": b[:, 2], "is_external": 1},
+            {
+                "timestamp": ts,
+                "timestamp_sample": ts,
+                "device_id": 2,
+                "x": b[:, 0],
+                "y": b[:, 1],
+                "z": b[:, 2],
+                "is_external": 1,
+            },
         )
     # downward range
     if with_range:
@@ -517,7 +532,9 @@ def tau_of_boot(boot_of_tau: Any, boot: np.ndarray) -> np.ndarray:
     return (boot - b0) / (b1 - b0)
 
 
-def write_pair(trial: SyntheticTrial, out_dir: str | Path, names: tuple[str, str] = ("carrier.ulg", "child.ulg")) -> tuple[Path, Path]:
+def write_pair(
+    trial: SyntheticTrial, out_dir: str | Path, names: tuple[str, str] = ("carrier.ulg", "child.ulg")
+) -> tuple[Path, Path]:
     """Write the carrier and child logs of ``trial`` into ``out_dir``; returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -141,7 +141,7 @@ class ULogWriter:
         if type_str is None:
             if isinstance(value, str):
                 type_str = f"char[{len(value.encode())}]"
-            elif isinstance(value, bool) or isinstance(value, int):
+            elif isinstance(value, (bool, int)):
                 type_str = "int32_t" if -(2**31) <= int(value) < 2**31 else "uint64_t"
             else:
                 type_str = "float"
@@ -174,9 +174,7 @@ class ULogWriter:
             if self._topics[name].fields != parsed:
                 raise ValueError(f"topic {name!r} already defined with other fields")
             return
-        dtype = np.dtype(
-            [(n, TYPE_DTYPES[t], (s,)) if s else (n, TYPE_DTYPES[t]) for t, s, n in parsed]  # type: ignore[misc]
-        )
+        dtype = np.dtype([(n, TYPE_DTYPES[t], (s,)) if s else (n, TYPE_DTYPES[t]) for t, s, n in parsed])
         fmt = name + ":" + "".join(f"{t}[{s}] {n};" if s else f"{t} {n};" for t, s, n in parsed)
         self._topics[name] = _Topic(name, parsed, dtype, fmt)
 
