@@ -602,22 +602,36 @@ class TeacherConfig:
     kd_xy: float = param(0.2, unit="1", lo=0.0, hi=5.0, doc="Lateral relative-velocity damping.")
     vxy_max_m_s: float = param(1.2, unit="m/s", lo=0.0, hi=20.0, doc="Lateral relative speed limit.")
     descend_radius_m: float = param(
-        0.12, unit="m", lo=0.0, hi=5.0, doc="Below the gate height, descend only while the estimated radius is inside this."
+        0.12,
+        unit="m",
+        lo=0.0,
+        hi=5.0,
+        doc="Below the gate height, descend only while the estimated radius is inside this.",
     )
     funnel_slope: float = param(
-        0.5, unit="m/m", lo=0.0, hi=10.0, doc="Above the gate height the allowed radius widens by this per metre of height."
+        0.5,
+        unit="m/m",
+        lo=0.0,
+        hi=10.0,
+        doc="Above the gate height the allowed radius widens by this per metre of height.",
     )
     align_softness_m: float = param(
         0.02, unit="m", lo=1e-3, hi=1.0, doc="Width of the smooth (logistic) descent switch on the radius."
     )
     approach_descent_m_s: float = param(0.7, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed above the gate height.")
-    final_descent_m_s: float = param(0.25, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed below the gate height.")
-    height_gain_1_s: float = param(1.0, unit="1/s", lo=0.0, hi=20.0, doc="Height-proportional slowing near the gate height.")
+    final_descent_m_s: float = param(0.2, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed below the gate height.")
+    height_gain_1_s: float = param(
+        1.0, unit="1/s", lo=0.0, hi=20.0, doc="Height-proportional slowing near the gate height."
+    )
     vertical_feedback: float = param(
         2.0, unit="1", lo=0.0, hi=10.0, doc="Gain on the vertical speed error: rejects the steady wake pull."
     )
     climb_gain_1_s: float = param(
-        1.0, unit="1/s", lo=0.0, hi=20.0, doc="Misaligned below the gate height, climb back towards it at this gain times the height deficit."
+        1.0,
+        unit="1/s",
+        lo=0.0,
+        hi=20.0,
+        doc="Misaligned below the gate height, climb back towards it at this gain times the height deficit.",
     )
 
 
@@ -678,6 +692,121 @@ class TerminalSimConfig:
     gate_enabled: bool = param(True, unit="-", paper=SEC_GATE, doc="Supervise descent with the safety gate.")
 
 
+# --------------------------------------------------------------------------- learning
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    """Behaviour-cloning warm start of the actor (and critic) from the teacher."""
+
+    updates: int = param(350, unit="updates", lo=0, hi=100_000, paper=SEC_PPO, doc="Supervised updates of the actor.")
+    batch_size: int = param(2048, unit="transitions", lo=16, hi=1_000_000, doc="Minibatch of one supervised update.")
+    learning_rate: float = param(1e-3, unit="1", lo=1e-6, hi=1.0, doc="Adam learning rate of the warm start.")
+    rounds: int = param(
+        3,
+        unit="rounds",
+        lo=1,
+        hi=100,
+        doc="Data rounds (DAgger): round 0 rolls out the teacher, later rounds the student, always labelled by the teacher.",
+    )
+    envs_per_round: int = param(256, unit="envs", lo=1, hi=100_000, doc="Episodes collected per round (one per env).")
+    value_updates: int = param(
+        350,
+        unit="updates",
+        lo=0,
+        hi=100_000,
+        doc="Critic warm-start updates on the rollouts' discounted returns, so PPO's first advantages are informative.",
+    )
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO (stable-baselines3) with the paper's settings."""
+
+    n_envs: int = param(128, unit="envs", lo=1, hi=100_000, paper=SEC_PPO, doc="Parallel environments.")
+    n_steps: int = param(
+        128, unit="steps", lo=1, hi=100_000, paper=SEC_PPO, doc="Rollout length per environment and update."
+    )
+    updates: int = param(
+        24, unit="updates", lo=0, hi=100_000, paper=SEC_PPO, doc="PPO updates (24 x 128 x 128 = 393,216 transitions)."
+    )
+    epochs: int = param(4, unit="epochs", lo=1, hi=100, paper=SEC_PPO, doc="Epochs per update.")
+    minibatch_size: int = param(2048, unit="transitions", lo=1, hi=10_000_000, paper=SEC_PPO, doc="Minibatch size.")
+    learning_rate: float = param(8e-5, unit="1", lo=1e-8, hi=1.0, paper=SEC_PPO, doc="Adam learning rate.")
+    gamma: float = param(0.992, unit="1", lo=0.0, hi=1.0, paper=SEC_PPO, doc="Discount.")
+    gae_lambda: float = param(0.95, unit="1", lo=0.0, hi=1.0, paper=SEC_PPO, doc="GAE parameter.")
+    clip_range: float = param(0.18, unit="1", lo=0.0, hi=1.0, paper=SEC_PPO, doc="Clipping parameter.")
+    hidden_units: int = param(
+        64, unit="units", lo=1, hi=4096, paper=SEC_PPO, doc="Units of each of the two tanh hidden layers."
+    )
+    log_std_init: float = param(
+        -2.0,
+        unit="1",
+        lo=-10.0,
+        hi=2.0,
+        doc="Initial log std of the Gaussian head (normalised action); small, so exploration does not undo the warm start.",
+    )
+    ent_coef: float = param(0.0, unit="1", lo=0.0, hi=1.0, doc="Entropy bonus (SB3 default).")
+    vf_coef: float = param(0.5, unit="1", lo=0.0, hi=10.0, doc="Value-loss weight (SB3 default).")
+    max_grad_norm: float = param(0.5, unit="1", lo=0.0, hi=100.0, doc="Gradient clipping (SB3 default).")
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """A training run: warm start, PPO, curriculum and checkpoint evaluation."""
+
+    seed: int = param(
+        0, unit="-", lo=0, hi=2**31 - 1, doc="Training seed (simulator streams in the training seed space, torch)."
+    )
+    bc: BCConfig = section(BCConfig)
+    ppo: PPOConfig = section(PPOConfig)
+    checkpoint_episodes: int = param(
+        500,
+        unit="episodes",
+        lo=0,
+        hi=1_000_000,
+        paper=SEC_PPO,
+        doc="Deterministic checkpoint evaluation after every update, on independent episodes (own seed space, not the held-out set).",
+    )
+    select: str = param(
+        "best",
+        unit="-",
+        choices=("best", "final"),
+        doc="Policy kept: best checkpoint success (independent episodes; ties go to the later one) or the final one.",
+    )
+    torch_threads: int = param(2, unit="threads", lo=1, hi=256, doc="torch CPU threads.")
+
+
+@dataclass(frozen=True)
+class TuningConfig:
+    """Search of the PD baseline's gains (Optuna TPE) on tuning seeds at full difficulty."""
+
+    seed: int = param(0, unit="-", lo=0, hi=2**31 - 1, doc="Tuning seed (episodes in the tuning seed space; sampler).")
+    trials: int = param(40, unit="trials", lo=1, hi=100_000, doc="Gain sets tried.")
+    episodes_per_trial: int = param(
+        100,
+        unit="episodes",
+        lo=1,
+        hi=1_000_000,
+        doc="Episodes per trial; trials x episodes is about the PPO run's episode count (same budget).",
+    )
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """Held-out evaluation."""
+
+    episodes: int = param(
+        2000, unit="episodes", lo=1, hi=10_000_000, paper=SEC_PPO, doc="Held-out episodes per controller."
+    )
+    seed: int = param(
+        0, unit="-", lo=0, hi=2**31 - 1, doc="Evaluation seed (held-out seed space, disjoint from training and tuning)."
+    )
+    difficulty: float = param(
+        1.0, unit="1", lo=0.0, hi=1.0, paper=SEC_PPO, doc="Curriculum difficulty of the held-out episodes."
+    )
+
+
 # --------------------------------------------------------------------------- root
 
 
@@ -697,6 +826,9 @@ class SkydockConfig:
     curriculum: CurriculumConfig = section(CurriculumConfig)
     autonomy: AutonomyConfig = section(AutonomyConfig)
     terminal: TerminalSimConfig = section(TerminalSimConfig)
+    training: TrainingConfig = section(TrainingConfig)
+    tuning: TuningConfig = section(TuningConfig)
+    evaluation: EvaluationConfig = section(EvaluationConfig)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -17,6 +17,7 @@ import numpy as np
 SEED_SPACE_TRAIN = 0
 SEED_SPACE_TUNE = 1
 SEED_SPACE_EVAL = 2
+SEED_SPACE_CHECKPOINT = 3  # checkpoint evaluation during training: independent of the held-out set
 
 
 def _key(name: str) -> int:

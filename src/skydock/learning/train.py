@@ -1,0 +1,301 @@
+"""``skydock train``: behaviour-cloning warm start, then PPO with the paper's settings.
+
+Writes into the run folder: ``config.toml`` (resolved), ``training.csv`` (one row per
+update: transitions, difficulty, mean step reward and each reward term, training
+episodes and success, SB3 losses, deterministic checkpoint success with its 95 %
+interval), TensorBoard events when ``tensorboard`` is installed, ``policy.npz`` (the
+selected checkpoint, framework-free), ``policy_final.npz``, ``policy_best.npz`` and
+``train_metrics.json`` with every seed used.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from tqdm import tqdm
+
+from skydock import __version__
+from skydock.config import SkydockConfig, to_toml
+from skydock.controllers.policy import MLPPolicy
+from skydock.envs.sb3 import SB3TerminalVecEnv
+from skydock.learning.bc import warm_start
+from skydock.learning.curriculum import difficulty_at, full_difficulty_update
+from skydock.learning.export import export_actor
+from skydock.learning.normalization import FixedNormalizer, observation_statistics
+from skydock.learning.rollouts import run_episodes
+from skydock.rng import SEED_SPACE_CHECKPOINT, SEED_SPACE_TRAIN
+from skydock.runio import write_json_atomic, write_text_atomic
+from skydock.sim.outcomes import Outcome
+from skydock.sim.terminal import REWARD_TERMS, TerminalRecoverySim
+
+CSV_FIELDS = (
+    "update",
+    "transitions",
+    "difficulty",
+    "mean_step_reward",
+    *(f"reward_{t}" for t in REWARD_TERMS),
+    "train_episodes",
+    "train_success_rate",
+    "approx_kl",
+    "clip_fraction",
+    "policy_loss",
+    "value_loss",
+    "entropy_loss",
+    "checkpoint_success_rate",
+    "checkpoint_success_ci95_low",
+    "checkpoint_success_ci95_high",
+    "checkpoint_median_planar_error_m",
+    "elapsed_s",
+)
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion."""
+    if n <= 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def config_digest(cfg: SkydockConfig) -> str:
+    return hashlib.sha256(to_toml(cfg).encode("utf-8")).hexdigest()[:16]
+
+
+@dataclass
+class TrainResult:
+    policy: MLPPolicy
+    rows: list[dict[str, Any]]
+    metrics: dict[str, Any]
+    out_dir: Path | None = None
+    policies: dict[str, MLPPolicy] = field(default_factory=dict)
+
+
+def checkpoint_evaluation(policy: MLPPolicy, cfg: SkydockConfig, episodes: int, seed: int) -> dict[str, float]:
+    """Deterministic success on independent episodes (checkpoint seed space, full difficulty)."""
+    if episodes <= 0:
+        return {"rate": float("nan"), "low": float("nan"), "high": float("nan"), "median_err": float("nan")}
+    table, _ = run_episodes(policy.act, cfg, episodes, seed, SEED_SPACE_CHECKPOINT, difficulty=1.0)
+    ok = table["outcome"] == Outcome.SUCCESS
+    low, high = wilson_interval(int(ok.sum()), episodes)
+    med = float(np.median(table["planar_error_m"][ok])) if ok.any() else float("nan")
+    return {"rate": float(ok.mean()), "low": low, "high": high, "median_err": med}
+
+
+class _UpdateLogger(BaseCallback):
+    """Curriculum, per-update metrics, checkpoint evaluation, progress."""
+
+    def __init__(self, trainer: _Trainer) -> None:
+        super().__init__(verbose=0)
+        self.trainer = trainer
+        self.update = 0
+
+    def _on_rollout_start(self) -> None:
+        t = self.trainer
+        if self.update > 0:  # the policy has now been trained `update` times
+            t.finish_update(self.update, self.model)
+        t.venv.sim.set_difficulty(difficulty_at(self.update, t.total_updates, t.cfg.curriculum))
+        self.update += 1
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        buf = self.model.rollout_buffer
+        self.trainer.pending = {
+            "mean_step_reward": float(np.mean(buf.rewards)),
+            "difficulty": self.trainer.venv.sim.difficulty,
+            **{f"reward_{k}": v for k, v in self.trainer.venv.drain_reward_terms().items()},
+        }
+
+
+class _Trainer:
+    def __init__(self, cfg: SkydockConfig, out_dir: Path | None, progress: bool) -> None:
+        self.cfg = cfg
+        self.out_dir = out_dir
+        self.total_updates = cfg.training.ppo.updates
+        self.rows: list[dict[str, Any]] = []
+        self.pending: dict[str, Any] = {}
+        self.t0 = time.perf_counter()
+        self.best: tuple[float, int, MLPPolicy] | None = None
+        self.bar = tqdm(
+            total=self.total_updates, desc="PPO updates", unit="update", disable=not progress, file=sys.stderr
+        )
+        self.tb: Any = None
+        self.venv: SB3TerminalVecEnv
+        self.ckpt_seed = int(np.random.SeedSequence([cfg.training.seed, 9001]).generate_state(1)[0])
+        if out_dir is not None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self.tb = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
+            except ImportError:  # tensorboard is optional
+                self.tb = None
+
+    def record(self, update: int, model: PPO | None, policy: MLPPolicy) -> None:
+        ppo = self.cfg.training.ppo
+        ck = checkpoint_evaluation(policy, self.cfg, self.cfg.training.checkpoint_episodes, self.ckpt_seed)
+        finished = self.venv.drain_finished() if update > 0 else []
+        succ = [e["outcome"] == Outcome.SUCCESS for e in finished]
+        logs = model.logger.name_to_value if model is not None else {}
+        row: dict[str, Any] = {k: float("nan") for k in CSV_FIELDS}
+        row.update(
+            {
+                "update": update,
+                "transitions": update * ppo.n_envs * ppo.n_steps,
+                "train_episodes": len(finished),
+                "train_success_rate": float(np.mean(succ)) if succ else float("nan"),
+                "approx_kl": logs.get("train/approx_kl", float("nan")),
+                "clip_fraction": logs.get("train/clip_fraction", float("nan")),
+                "policy_loss": logs.get("train/policy_gradient_loss", float("nan")),
+                "value_loss": logs.get("train/value_loss", float("nan")),
+                "entropy_loss": logs.get("train/entropy_loss", float("nan")),
+                "checkpoint_success_rate": ck["rate"],
+                "checkpoint_success_ci95_low": ck["low"],
+                "checkpoint_success_ci95_high": ck["high"],
+                "checkpoint_median_planar_error_m": ck["median_err"],
+                "elapsed_s": time.perf_counter() - self.t0,
+            }
+        )
+        if update > 0:
+            row.update(self.pending)
+        else:
+            row["difficulty"] = difficulty_at(0, self.total_updates, self.cfg.curriculum)
+        self.rows.append(row)
+        if self.best is None or not (ck["rate"] < self.best[0]):  # ties go to the later checkpoint
+            self.best = (ck["rate"], update, policy)
+        if self.tb is not None:
+            for k, v in row.items():
+                if k != "update" and isinstance(v, float) and np.isfinite(v):
+                    self.tb.add_scalar(k, v, global_step=int(row["transitions"]))
+        if self.out_dir is not None:
+            write_text_atomic(self.out_dir / "training.csv", _csv_text(self.rows))
+        if update > 0:
+            self.bar.update(1)
+            self.bar.set_postfix(ckpt=f"{ck['rate']:.3f}", reward=f"{row['mean_step_reward']:.3f}")
+
+    def finish_update(self, update: int, model: PPO) -> None:
+        self.record(update, model, export_actor(model.policy))
+
+
+def _csv_text(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(CSV_FIELDS), extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def read_training_csv(path: Path) -> list[dict[str, float]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return [
+            {k: float(v) if v not in ("", "nan") else float("nan") for k, v in row.items()}
+            for row in csv.DictReader(fh)
+        ]
+
+
+def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True, command: str = "") -> TrainResult:
+    """Warm start + PPO. ``out_dir`` (already prepared) receives the run's files."""
+    tc, ppo = cfg.training, cfg.training.ppo
+    torch.set_num_threads(tc.torch_threads)
+    if ppo.minibatch_size > ppo.n_envs * ppo.n_steps:
+        from skydock.errors import ConfigError
+
+        raise ConfigError(
+            f"training.ppo.minibatch_size = {ppo.minibatch_size} exceeds the rollout size "
+            f"n_envs * n_steps = {ppo.n_envs * ppo.n_steps}"
+        )
+    if out_dir is not None:
+        write_text_atomic(out_dir / "config.toml", to_toml(cfg))
+    trainer = _Trainer(cfg, out_dir, progress)
+    d0 = difficulty_at(0, ppo.updates, cfg.curriculum)
+    sim = TerminalRecoverySim(ppo.n_envs, cfg, seed=tc.seed, seed_space=SEED_SPACE_TRAIN, difficulty=d0)
+    venv = SB3TerminalVecEnv(sim)
+    trainer.venv = venv
+    venv.seed(tc.seed)
+    norm_seed = int(np.random.SeedSequence([tc.seed, 9002]).generate_state(1)[0])
+    obs_mean, obs_std = observation_statistics(cfg, norm_seed, SEED_SPACE_TRAIN)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=ppo.n_steps,
+        batch_size=ppo.minibatch_size,
+        n_epochs=ppo.epochs,
+        learning_rate=ppo.learning_rate,
+        gamma=ppo.gamma,
+        gae_lambda=ppo.gae_lambda,
+        clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef,
+        vf_coef=ppo.vf_coef,
+        max_grad_norm=ppo.max_grad_norm,
+        policy_kwargs={
+            "net_arch": {"pi": [ppo.hidden_units, ppo.hidden_units], "vf": [ppo.hidden_units, ppo.hidden_units]},
+            "activation_fn": torch.nn.Tanh,
+            "log_std_init": ppo.log_std_init,
+            "features_extractor_class": FixedNormalizer,
+            "features_extractor_kwargs": {"mean": obs_mean.tolist(), "std": obs_std.tolist()},
+        },
+        seed=tc.seed,
+        device="cpu",
+        verbose=0,
+    )
+    bc_metrics = warm_start(model.policy, cfg, tc.seed)
+    trainer.record(0, None, export_actor(model.policy))
+    if ppo.updates > 0:
+        cb = _UpdateLogger(trainer)
+        model.learn(total_timesteps=ppo.updates * ppo.n_envs * ppo.n_steps, callback=cb, log_interval=10**9)
+        trainer.finish_update(cb.update, model)
+    trainer.bar.close()
+    if trainer.tb is not None:
+        trainer.tb.close()
+    venv.close()
+
+    final = export_actor(model.policy)
+    assert trainer.best is not None
+    best_rate, best_update, best = trainer.best
+    chosen, chosen_update = (best, best_update) if tc.select == "best" else (final, ppo.updates)
+    metrics = {
+        "skydock_version": __version__,
+        "command": command,
+        "seeds": {
+            "training": tc.seed,
+            "training_seed_space": SEED_SPACE_TRAIN,
+            "checkpoint": trainer.ckpt_seed,
+            "checkpoint_seed_space": SEED_SPACE_CHECKPOINT,
+        },
+        "config_digest": config_digest(cfg),
+        "ppo_transitions": ppo.updates * ppo.n_envs * ppo.n_steps,
+        "ppo_updates": ppo.updates,
+        "full_difficulty_update": full_difficulty_update(ppo.updates, cfg.curriculum),
+        "warm_start": bc_metrics,
+        "selected": tc.select,
+        "selected_update": chosen_update,
+        "selected_checkpoint_success_rate": trainer.rows[chosen_update]["checkpoint_success_rate"],
+        "best_checkpoint_success_rate": best_rate,
+        "final_checkpoint_success_rate": trainer.rows[-1]["checkpoint_success_rate"],
+        "train_episodes": int(sum(r["train_episodes"] for r in trainer.rows)),
+        "wall_time_s": time.perf_counter() - trainer.t0,
+    }
+    meta = {"provenance": metrics}
+    for p in (chosen, final, best):
+        p.meta.update(meta)
+    if out_dir is not None:
+        chosen.save(out_dir / "policy.npz")
+        final.save(out_dir / "policy_final.npz")
+        best.save(out_dir / "policy_best.npz")
+        write_json_atomic(out_dir / "train_metrics.json", metrics)
+    return TrainResult(chosen, trainer.rows, metrics, out_dir, {"final": final, "best": best})
