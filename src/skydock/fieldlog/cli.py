@@ -109,8 +109,16 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         overrides.append(f"{SECTION}.events.labels={args.labels}")
     cfg, toml_text = resolve_config(args.config, overrides)
     out = prepare_run_dir(args.out, args.force)
-    res = analyze(args.carrier, args.child, cfg)
-    write_outputs(res, out, figures=not args.no_figures, config_toml=toml_text)
+    try:
+        res = analyze(args.carrier, args.child, cfg)
+        write_outputs(res, out, figures=not args.no_figures, config_toml=toml_text)
+    except SkydockError:
+        raise
+    except Exception as exc:  # last line of defence: damaged input must never end in a traceback
+        raise SkydockError(
+            f"could not analyse {args.carrier}{' and ' + args.child if args.child else ''}: "
+            f"unexpected {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} (please report)"
+        ) from None
     m = res.metrics.values if res.metrics else {}
     labels = " ".join(f"{e.label}={e.kind}@{e.t_s:.2f}s" for e in (res.events.events if res.events else []))
     print(f"wrote {out}/metrics.json, report.md, config.toml" + (f", {', '.join(res.figures)}" if res.figures else ""))

@@ -118,11 +118,15 @@ def _analyse_trial(spec: TrialSpec, out: Path, cfg: FieldLogConfig, figures: boo
         return entry
     trial_out = out / "trials" / spec.condition / spec.name
     write_outputs(res, trial_out, figures=figures)
-    entry["metrics"] = res.metrics.values if res.metrics else None
     entry["errors"] = [p.line() for p in res.errors()]
+    if res.carrier is None:  # outcomes are judged from the carrier's log: not counted
+        entry["partial_metrics"] = res.metrics.values if res.metrics else None
+        entry["error"] = entry["errors"][0] if entry["errors"] else "carrier log unreadable"
+    else:
+        entry["metrics"] = res.metrics.values if res.metrics else None
     entry["events"] = [e.as_dict() | {"evidence": None} for e in (res.events.events if res.events else [])]
     entry["output"] = str(trial_out)
-    if entry["metrics"] is None:
+    if entry["metrics"] is None and not entry.get("error"):
         entry["error"] = entry["errors"][0] if entry["errors"] else "no metrics"
     return entry
 

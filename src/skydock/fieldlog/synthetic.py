@@ -78,6 +78,10 @@ class SyntheticTrial:
     carrier_mag_topic: str = "vehicle_magnetometer"
     child_mag_topic: str = "sensor_mag"
     no_fix_s: float = 3.0
+    carrier_omit: tuple[str, ...] = ()  # topics not written (bad-input tests)
+    child_omit: tuple[str, ...] = ()
+    child_utc: bool = True  # False: the child's GNSS never reports UTC
+    child_utc_shift_s: float = 0.0  # error of the child's UTC (non-overlap tests)
     # rates (Hz)
     gps_hz: float = 10.0
     attitude_hz: float = 100.0
@@ -344,6 +348,9 @@ def _write_vehicle(
     thrust_topic: str,
     mag_topic: str,
     time_relative_us: int,
+    omit: tuple[str, ...],
+    utc_valid: bool,
+    utc_shift_s: float,
     origin: tuple[float, float, float],
     antenna_m: float,
     with_range: bool,
@@ -354,6 +361,10 @@ def _write_vehicle(
         info={"sys_name": "PX4", "ver_sw": "skydock-synthetic", "ver_hw": "SKYDOCK_SYNTH", "ver_sw_branch": role},
         parameters={"MAV_TYPE": 13 if role == "carrier" else 2, "MPC_THR_HOVER": 0.5},
     )
+
+    def put(topic: str, cols: dict[str, Any]) -> None:
+        if topic not in omit:
+            w.append(topic, cols)
 
     def stamps(hz: float) -> tuple[np.ndarray, np.ndarray]:
         tau = tau_start + np.arange(0.0, tau_end - tau_start, 1.0 / hz)
@@ -367,7 +378,7 @@ def _write_vehicle(
 
     # local position (own estimator origin)
     tau, ts = stamps(tr.local_hz)
-    w.append(
+    put(
         "vehicle_local_position",
         {
             "timestamp": ts,
@@ -399,7 +410,7 @@ def _write_vehicle(
     # attitude
     tau, ts = stamps(tr.attitude_hz)
     q = _quat(at(truth.roll, tau), at(truth.pitch, tau), truth.yaw)
-    w.append("vehicle_attitude", {"timestamp": ts, "timestamp_sample": ts, "q": q})
+    put("vehicle_attitude", {"timestamp": ts, "timestamp_sample": ts, "q": q})
     # thrust
     tau, ts = stamps(tr.thrust_hz)
     thr = np.interp(tau, truth.tau, np.nan_to_num(truth.thrust, nan=-1.0))
@@ -407,7 +418,7 @@ def _write_vehicle(
     if thrust_topic == "vehicle_thrust_setpoint":
         xyz = np.zeros((tau.size, 3))
         xyz[:, 2] = np.where(disarmed, 0.0, -thr)
-        w.append("vehicle_thrust_setpoint", {"timestamp": ts, "timestamp_sample": ts, "xyz": xyz})
+        put("vehicle_thrust_setpoint", {"timestamp": ts, "timestamp_sample": ts, "xyz": xyz})
     elif thrust_topic == "actuator_motors":
         n_m = 4 if role == "child" else 6
         ctrl = np.full((tau.size, 12), np.nan)
@@ -415,14 +426,14 @@ def _write_vehicle(
         for i in range(n_m):
             ctrl[:, i] = np.clip(thr + bias[i] + rng.normal(0.0, 0.01, tau.size), 0.0, 1.0)
         ctrl[disarmed, :n_m] = np.nan
-        w.append("actuator_motors", {"timestamp": ts, "timestamp_sample": ts, "control": ctrl})
+        put("actuator_motors", {"timestamp": ts, "timestamp_sample": ts, "control": ctrl})
     elif thrust_topic == "actuator_outputs":
         n_m = 6 if role == "carrier" else 4
         out = np.zeros((tau.size, 16))
         pwm = 1000.0 + 1000.0 * np.clip(thr, 0.0, 1.0)
         for i in range(n_m):
             out[:, i] = np.where(disarmed, 900.0, pwm + rng.normal(0.0, 5.0, tau.size))
-        w.append("actuator_outputs", {"timestamp": ts, "noutputs": n_m, "output": out})
+        put("actuator_outputs", {"timestamp": ts, "noutputs": n_m, "output": out})
     else:
         raise ValueError(f"unsupported synthetic thrust topic {thrust_topic!r}")
     # magnetometer (gauss): Earth field in NED rotated to body, plus interference
@@ -432,11 +443,11 @@ def _write_vehicle(
     extra = np.stack([at(truth.mag_extra[:, i], tau) for i in range(3)], axis=1)
     b = b + extra + rng.normal(0.0, tr.mag_sigma_ga, b.shape)
     if mag_topic == "vehicle_magnetometer":
-        w.append(
+        put(
             "vehicle_magnetometer", {"timestamp": ts, "timestamp_sample": ts, "device_id": 1, "magnetometer_ga": b}
         )
     else:
-        w.append(
+        put(
             "sensor_mag",
             {
                 "timestamp": ts,
@@ -452,7 +463,7 @@ def _write_vehicle(
     if with_range:
         tau, ts = stamps(tr.range_hz)
         r = at(truth.range_m, tau)
-        w.append(
+        put(
             "distance_sensor",
             {
                 "timestamp": ts,
@@ -477,12 +488,12 @@ def _write_vehicle(
     lat, lon, h = pymap3d.ned2geodetic(n, e, -up, tr.lat0_deg, tr.lon0_deg, tr.h0_m)
     lat, lon, h = np.asarray(lat), np.asarray(lon), np.asarray(h)
     ref_boot = ts.astype(np.float64) * 1e-6 + time_relative_us * 1e-6
-    utc = np.round(tr.utc_start_us + tau_of_boot(boot_of_tau, ref_boot) * 1e6).astype(np.uint64)
+    utc = np.round(tr.utc_start_us + (tau_of_boot(boot_of_tau, ref_boot) + utc_shift_s) * 1e6).astype(np.uint64)
     since = tau - tau_start
     nofix = since < tr.no_fix_s
     no_utc = since < 0.5 * tr.no_fix_s
     fix = np.where(nofix, 0, 6)
-    utc = np.where(no_utc, 0, utc).astype(np.uint64)
+    utc = np.where(no_utc | (not utc_valid), 0, utc).astype(np.uint64)
     lat = np.where(nofix, 0.0, lat)
     lon = np.where(nofix, 0.0, lon)
     h = np.where(nofix, 0.0, h)
@@ -516,11 +527,11 @@ def _write_vehicle(
             alt=np.round(np.where(nofix, 0.0, h - tr.geoid_m) * 1e3).astype(np.int64),
             alt_ellipsoid=np.round(h * 1e3).astype(np.int64),
         )
-    w.append(gps_topic, cols)
+    put(gps_topic, cols)
     # land detector and log strings
     tau, ts = stamps(1.0)
     landed = at(truth.agl, tau) < 0.05 if role == "carrier" else at(np.isnan(truth.thrust).astype(float), tau) > 0.5
-    w.append("vehicle_land_detected", {"timestamp": ts, "landed": landed.astype(np.uint8), "ground_contact": landed})
+    put("vehicle_land_detected", {"timestamp": ts, "landed": landed.astype(np.uint8), "ground_contact": landed})
     if role == "carrier":
         w.add_logged_message("[commander] Takeoff detected", int(boot_of_tau(tr.takeoff_s + 0.5) * 1e6))
     return w.write(path)
@@ -561,6 +572,9 @@ def write_pair(
         thrust_topic=trial.carrier_thrust_topic,
         mag_topic=trial.carrier_mag_topic,
         time_relative_us=0,
+        omit=trial.carrier_omit,
+        utc_valid=True,
+        utc_shift_s=0.0,
         origin=(0.0, 0.0, 0.12),
         antenna_m=0.25,
         with_range=trial.carrier_range,
@@ -579,6 +593,9 @@ def write_pair(
         thrust_topic=trial.child_thrust_topic,
         mag_topic=trial.child_mag_topic,
         time_relative_us=trial.child_time_relative_us,
+        omit=trial.child_omit,
+        utc_valid=trial.child_utc,
+        utc_shift_s=trial.child_utc_shift_s,
         origin=(0.31, -0.22, -3.7),
         antenna_m=0.15,
         with_range=trial.child_range,
