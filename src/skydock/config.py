@@ -769,12 +769,14 @@ class TrainingConfig:
         doc="Deterministic checkpoint evaluation after every update, on independent episodes (own seed space, not the held-out set).",
     )
     select: str = param(
-        "best",
+        "final",
         unit="-",
         choices=("best", "final"),
-        doc="Policy kept: best checkpoint success (independent episodes; ties go to the later one) or the final one.",
+        doc="Policy kept: the final one (as the paper reports), or the best checkpoint success on independent episodes (ties go to the later one).",
     )
-    torch_threads: int = param(2, unit="threads", lo=1, hi=256, doc="torch CPU threads.")
+    torch_threads: int = param(
+        1, unit="threads", lo=1, hi=256, doc="torch CPU threads; one is fastest for this small MLP on a shared 2-core machine."
+    )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,107 @@
+"""Training: determinism, curriculum, warm start, PD tuning, policy export."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skydock.config import SkydockConfig, with_overrides
+from skydock.controllers.teacher import TeacherController
+from skydock.learning.curriculum import difficulty_at, full_difficulty_update
+
+TINY = {
+    "training.bc.updates": 20,
+    "training.bc.rounds": 2,
+    "training.bc.envs_per_round": 16,
+    "training.bc.value_updates": 10,
+    "training.bc.batch_size": 256,
+    "training.ppo.n_envs": 8,
+    "training.ppo.n_steps": 32,
+    "training.ppo.updates": 2,
+    "training.ppo.minibatch_size": 64,
+    "training.checkpoint_episodes": 16,
+    "training.torch_threads": 1,
+}
+
+
+def tiny_cfg(**extra: object) -> SkydockConfig:
+    return with_overrides(SkydockConfig(), {**TINY, **extra})
+
+
+def test_curriculum_reaches_full_difficulty_at_45_percent() -> None:
+    cfg = SkydockConfig().curriculum
+    assert difficulty_at(0, 24, cfg) == pytest.approx(cfg.start_difficulty)
+    assert difficulty_at(24, 24, cfg) == 1.0
+    vals = [difficulty_at(u, 24, cfg) for u in range(24)]
+    assert all(b >= a for a, b in zip(vals, vals[1:]))
+    assert full_difficulty_update(24, cfg) == 11  # ceil(0.45 * 24) = 11
+
+
+def test_seeded_training_is_deterministic(tmp_path: Path) -> None:
+    from skydock.learning.train import train
+
+    a = train(tiny_cfg(), tmp_path / "a", progress=False)
+    (tmp_path / "b").mkdir()
+    b = train(tiny_cfg(), tmp_path / "b", progress=False)
+    for (Wa, ba), (Wb, bb) in zip(a.policy.weights, b.policy.weights):
+        np.testing.assert_array_equal(Wa, Wb)
+        np.testing.assert_array_equal(ba, bb)
+    assert [r["mean_step_reward"] for r in a.rows[1:]] == [r["mean_step_reward"] for r in b.rows[1:]]
+    for name in ("training.csv", "policy.npz", "policy_final.npz", "train_metrics.json", "config.toml"):
+        assert (tmp_path / "a" / name).is_file()
+    c = train(tiny_cfg(**{"training.seed": 1}), None, progress=False)
+    assert not np.array_equal(a.policy.weights[0][0], c.policy.weights[0][0])
+
+
+def test_training_rows_cover_every_update_with_checkpoint_success() -> None:
+    from skydock.learning.train import train
+
+    res = train(tiny_cfg(), None, progress=False)
+    assert [r["update"] for r in res.rows] == [0, 1, 2]
+    assert [r["transitions"] for r in res.rows] == [0, 256, 512]
+    for r in res.rows:
+        assert 0.0 <= r["checkpoint_success_rate"] <= 1.0
+        assert r["checkpoint_success_ci95_low"] <= r["checkpoint_success_rate"] <= r["checkpoint_success_ci95_high"]
+    assert np.isfinite(res.rows[1]["mean_step_reward"])
+    assert res.metrics["seeds"]["training"] == 0
+
+
+def test_warm_start_imitates_the_teacher() -> None:
+    """After the warm start alone, the student's actions are close to the teacher's."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from skydock.envs.sb3 import SB3TerminalVecEnv
+    from skydock.learning.bc import warm_start
+    from skydock.learning.export import export_actor
+    from skydock.learning.rollouts import run_episodes
+    from skydock.rng import SEED_SPACE_CHECKPOINT
+    from skydock.sim.terminal import TerminalRecoverySim
+
+    cfg = with_overrides(SkydockConfig(), {"training.bc.updates": 200, "training.bc.envs_per_round": 64})
+    venv = SB3TerminalVecEnv(TerminalRecoverySim(4, cfg))
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs={"activation_fn": torch.nn.Tanh})
+    teacher = TeacherController(cfg.autonomy)
+    _, trace = run_episodes(teacher.act, cfg, 32, 5, SEED_SPACE_CHECKPOINT, record=True)
+    obs = trace["obs"][trace["alive"]]
+    before = np.mean((export_actor(model.policy).act(obs) - teacher.act(obs)) ** 2)
+    warm_start(model.policy, cfg, seed=0)
+    after = np.mean((export_actor(model.policy).act(obs) - teacher.act(obs)) ** 2)
+    assert after < 0.2 * before
+
+
+def test_pd_tuning_runs_and_gains_round_trip(tmp_path: Path) -> None:
+    from skydock.learning.tune_pd import SEARCH_SPACE, pd_config_from_file, tune_pd
+
+    cfg = with_overrides(SkydockConfig(), {"tuning.trials": 3, "tuning.episodes_per_trial": 8})
+    r = tune_pd(cfg, tmp_path)
+    assert len(r["history"]) == 3
+    assert r["history"][0]["params"] == {k: getattr(cfg.autonomy.pd, k) for k in SEARCH_SPACE}  # trial 0 = configured
+    for k, (lo, hi, _) in SEARCH_SPACE.items():
+        assert lo <= r["gains"][k] <= hi or r["best_trial"] == 0
+    loaded = pd_config_from_file(tmp_path / "pd_gains.toml", SkydockConfig())
+    assert loaded.autonomy.pd.kp_xy_1_s == pytest.approx(r["gains"]["kp_xy_1_s"])
+    loaded_json = pd_config_from_file(tmp_path / "pd_tuning.json", SkydockConfig())
+    assert loaded_json.autonomy.pd == loaded.autonomy.pd
