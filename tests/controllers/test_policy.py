@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import zipfile
 from pathlib import Path
@@ -18,7 +19,7 @@ from skydock.errors import InputFileError, SkydockError
 def random_policy(seed: int = 0, obs_dim: int = 12, act_dim: int = 3) -> MLPPolicy:
     g = np.random.default_rng(seed)
     sizes = [obs_dim, 64, 64, act_dim]
-    weights = [(g.normal(0, 0.3, (a, b)), g.normal(0, 0.1, b)) for a, b in zip(sizes, sizes[1:])]
+    weights = [(g.normal(0, 0.3, (a, b)), g.normal(0, 0.1, b)) for a, b in itertools.pairwise(sizes)]
     return MLPPolicy(weights, obs_mean=np.zeros(obs_dim), obs_std=np.ones(obs_dim), log_std=np.full(3, -2.0))
 
 

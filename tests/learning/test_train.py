@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +36,7 @@ def test_curriculum_reaches_full_difficulty_at_45_percent() -> None:
     assert difficulty_at(0, 24, cfg) == pytest.approx(cfg.start_difficulty)
     assert difficulty_at(24, 24, cfg) == 1.0
     vals = [difficulty_at(u, 24, cfg) for u in range(24)]
-    assert all(b >= a for a, b in zip(vals, vals[1:]))
+    assert all(b >= a for a, b in itertools.pairwise(vals))
     assert full_difficulty_update(24, cfg) == 11  # ceil(0.45 * 24) = 11
 
 
