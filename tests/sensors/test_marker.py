@@ -1,0 +1,348 @@
+"""Marker detector: latency, dropout, noise, bias walk and camera cone match MarkerConfig."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from skydock.config import MarkerConfig
+from skydock.sensors import MarkerDetector, marker_in_view
+
+Z = 5.0  # tolerance in standard errors
+DT = 0.05
+
+
+def std_tol(sigma: float, n: int) -> float:
+    """Z standard errors of a sample std of n normal draws."""
+    return Z * sigma / math.sqrt(2.0 * n)
+
+
+def prop_tol(p: float, n: int) -> float:
+    """Z binomial standard errors of a proportion estimated from n trials."""
+    return Z * math.sqrt(p * (1.0 - p) / n)
+
+
+def ideal(**changes: float | int) -> MarkerConfig:
+    """A marker config without noise, dropout or bias walk, with ``changes`` applied."""
+    base = dict(dropout_prob=0.0, noise_sigma_m=0.0, bias_walk_sigma_m_sqrt_s=0.0)
+    base.update(changes)
+    return dataclasses.replace(MarkerConfig(), **base)
+
+
+def detector(n: int, cfg: MarkerConfig, seed: int) -> MarkerDetector:
+    """A detector with all rows reset."""
+    det = MarkerDetector(n, cfg, DT, np.random.default_rng(seed))
+    det.reset(np.arange(n))
+    return det
+
+
+def below(n: int, height: float = 2.0) -> np.ndarray:
+    """Marker straight below the camera at ``height`` for n rows (well inside the cone)."""
+    e = np.zeros((n, 3))
+    e[:, 2] = -height
+    return e
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """Rows of v normalised to unit length."""
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def at_angle(axis: np.ndarray, theta: np.ndarray, phi: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Vectors of length ``dist`` at angle ``theta`` (rad) from unit ``axis`` (N, 3), azimuth ``phi``."""
+    helper = np.where(np.abs(axis[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = unit(np.cross(axis, helper))
+    w = np.cross(axis, u)
+    d = np.cos(theta)[:, None] * axis + np.sin(theta)[:, None] * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * w)
+    return dist[:, None] * d
+
+
+# ----------------------------------------------------------------------------- latency
+
+
+@pytest.mark.parametrize(("lo", "hi"), [(1, 8), (3, 5), (0, 2)])
+def test_latency_drawn_uniformly_over_the_configured_range(lo: int, hi: int) -> None:
+    """Every latency in [min, max] occurs, none outside, each with probability 1/(max-min+1) (binomial tol)."""
+    n = 40_000
+    det = detector(n, ideal(latency_min_steps=lo, latency_max_steps=hi), seed=1)
+    lat = det.latency_steps
+    assert lat.min() == lo
+    assert lat.max() == hi
+    counts = np.bincount(lat, minlength=hi + 1)[lo:]
+    p = 1.0 / (hi - lo + 1)
+    assert np.all(np.abs(counts / n - p) < prop_tol(p, n)), counts
+
+
+def test_default_latency_is_1_to_8_steps() -> None:
+    """Paper: 1-8 control steps of latency (50-400 ms)."""
+    cfg = MarkerConfig()
+    assert (cfg.latency_min_steps, cfg.latency_max_steps) == (1, 8)
+
+
+def test_delivered_frame_is_the_one_captured_latency_steps_earlier() -> None:
+    """With a known deterministic trajectory, the frame delivered at step k is exactly trajectory[k - latency]."""
+    n, steps = 64, 30
+    det = detector(n, ideal(), seed=2)
+    lat = det.latency_steps.copy()
+    assert set(np.unique(lat)) == set(range(1, 9))
+    rows = np.arange(n)
+    traj = np.zeros((steps, n, 3))
+    for k in range(steps):
+        traj[k, :, 0] = 0.01 * k + 0.001 * rows
+        traj[k, :, 1] = -0.02 * k + 0.0005 * rows
+        traj[k, :, 2] = -2.0
+    for k in range(steps):
+        out = det.step(traj[k])
+        np.testing.assert_array_equal(out.age_steps, lat)
+        due = k >= lat
+        np.testing.assert_array_equal(out.valid, due)
+        src = np.clip(k - lat, 0, None)
+        expected = np.where(due[:, None], traj[src, rows, :2], 0.0)
+        np.testing.assert_array_equal(out.e_xy_m, expected)
+
+
+def test_never_delivered_before_latency_steps_after_reset() -> None:
+    """After a mid-run reset of some rows, they deliver nothing for `latency` steps, then only post-reset frames."""
+    n = 200
+    det = detector(n, ideal(), seed=3)
+    k = 0
+
+    def frame(k: int) -> np.ndarray:
+        e = below(n)
+        e[:, 0] = 0.01 * k
+        return e
+
+    for _ in range(25):
+        det.step(frame(k))
+        k += 1
+    idx = np.arange(0, n, 2)
+    det.reset(idx)
+    lat = det.latency_steps.copy()
+    k_reset = k
+    for j in range(12):
+        out = det.step(frame(k))
+        assert not np.any(out.valid[idx][j < lat[idx]]), j
+        ok = j >= lat[idx]
+        assert np.all(out.valid[idx][ok])
+        np.testing.assert_array_equal(out.e_xy_m[idx][ok, 0], 0.01 * (k - lat[idx][ok]))
+        assert np.all(k - lat[idx][ok] >= k_reset)
+        # rows that were not reset keep delivering throughout
+        assert np.all(out.valid[1::2])
+        k += 1
+
+
+def test_zero_latency_delivers_the_current_frame() -> None:
+    """latency_min = latency_max = 0: the frame captured this step is delivered this step."""
+    det = detector(3, ideal(latency_min_steps=0, latency_max_steps=0), seed=0)
+    e = below(3)
+    e[:, 0] = [0.1, 0.2, 0.3]
+    out = det.step(e)
+    assert np.all(out.valid)
+    np.testing.assert_array_equal(out.e_xy_m[:, 0], [0.1, 0.2, 0.3])
+
+
+# ----------------------------------------------------------------------------- dropout and noise
+
+
+@pytest.mark.parametrize("p", [0.15, 0.4])
+def test_dropout_rate_matches_config(p: float) -> None:
+    """Among in-view frames due for delivery, a fraction dropout_prob is missing (binomial tolerance)."""
+    n, steps = 5_000, 20
+    cfg = ideal(dropout_prob=p)
+    det = detector(n, cfg, seed=4)
+    delivered = due = 0
+    for k in range(steps):
+        out = det.step(below(n))
+        mask = k >= det.latency_steps
+        due += int(mask.sum())
+        delivered += int(out.valid[mask].sum())
+        assert not np.any(out.valid[~mask])
+    assert abs((due - delivered) / due - p) < prop_tol(p, due)
+
+
+def test_default_dropout_is_0_15() -> None:
+    """Paper: per-frame dropout probability 0.15."""
+    assert MarkerConfig().dropout_prob == 0.15
+
+
+@pytest.mark.parametrize("sigma", [0.015, 0.05])
+def test_marker_noise_std_matches_config(sigma: float) -> None:
+    """The delivered x-y error (bias walk off) has zero mean and std noise_sigma per axis, with default dropout."""
+    n, steps = 4_000, 14
+    cfg = dataclasses.replace(MarkerConfig(), noise_sigma_m=sigma, bias_walk_sigma_m_sqrt_s=0.0)
+    det = detector(n, cfg, seed=5)
+    errs = []
+    for _ in range(steps):
+        truth = below(n)
+        truth[:, :2] = 0.3  # constant, so the captured frame's truth is known
+        out = det.step(truth)
+        errs.append(out.e_xy_m[out.valid] - 0.3)
+    err = np.concatenate(errs)
+    m = err.shape[0]
+    assert m > 20_000
+    for axis in (0, 1):
+        assert abs(err[:, axis].std() - sigma) < std_tol(sigma, m)
+        assert abs(err[:, axis].mean()) < Z * sigma / math.sqrt(m)
+    assert abs(np.corrcoef(err.T)[0, 1]) < Z / math.sqrt(m)
+
+
+def test_invalid_frames_report_zero() -> None:
+    """Where nothing is delivered, e_xy is 0 (not stale or noisy values)."""
+    n = 2_000
+    det = detector(n, MarkerConfig(), seed=6)
+    e = below(n)
+    e[:, :2] = 0.4
+    for _ in range(12):
+        out = det.step(e)
+        np.testing.assert_array_equal(out.e_xy_m[~out.valid], 0.0)
+
+
+# ----------------------------------------------------------------------------- bias random walk
+
+
+@pytest.mark.parametrize("walk", [0.005, 0.02])
+def test_marker_bias_random_walk_drift_rate(walk: float) -> None:
+    """The marker bias is 0 at reset and its std after T seconds is walk * sqrt(T) (over many rows)."""
+    n, steps = 6_000, 100
+    cfg = ideal(bias_walk_sigma_m_sqrt_s=walk)
+    det = detector(n, cfg, seed=7)
+    np.testing.assert_array_equal(det.bias_m, 0.0)
+    lat = det.latency_steps
+    z_all = []
+    for k in range(steps):
+        out = det.step(below(n))
+        if k in (40, steps - 1):
+            # the delivered frame was captured at step k - lat, after (k - lat) walk increments
+            t_capture = (k - lat) * DT
+            z = out.e_xy_m / (walk * np.sqrt(t_capture))[:, None]
+            z_all.append(z.ravel())
+    for z in z_all:
+        assert abs(z.std() - 1.0) < std_tol(1.0, z.size)
+        assert abs(z.mean()) < Z / math.sqrt(z.size)
+    # the detector's own bias state after `steps` steps: std walk * sqrt(steps * dt)
+    expected = walk * math.sqrt(steps * DT)
+    assert abs(det.bias_m.std() - expected) < std_tol(expected, 2 * n)
+
+
+def test_reset_zeroes_the_marker_bias() -> None:
+    """reset() sets the bias of the reset rows back to zero and leaves the others."""
+    n = 10
+    det = detector(n, ideal(bias_walk_sigma_m_sqrt_s=0.05), seed=8)
+    for _ in range(10):
+        det.step(below(n))
+    before = det.bias_m.copy()
+    det.reset(np.array([0, 3]))
+    np.testing.assert_array_equal(det.bias_m[[0, 3]], 0.0)
+    np.testing.assert_array_equal(det.bias_m[[1, 2, 4]], before[[1, 2, 4]])
+
+
+# ----------------------------------------------------------------------------- camera cone
+
+
+def test_cone_default_axis_angle_boundary() -> None:
+    """Straight-down camera: in view iff the off-axis angle is below fov_half_angle (margin 1e-6 rad)."""
+    cfg = MarkerConfig()
+    rng = np.random.default_rng(9)
+    n = 20_000
+    half = math.radians(cfg.fov_half_angle_deg)
+    theta = rng.uniform(0.0, math.pi, n)
+    theta[:2000] = half + rng.choice([-1, 1], 2000) * rng.uniform(1e-6, 1e-3, 2000)
+    phi = rng.uniform(0, 2 * math.pi, n)
+    dist = rng.uniform(0.05, cfg.max_range_m, n)
+    axis = np.tile([0.0, 0.0, -1.0], (n, 1))
+    e = at_angle(axis, theta, phi, dist)
+    np.testing.assert_array_equal(marker_in_view(e, cfg), theta < half)
+    np.testing.assert_array_equal(marker_in_view(e, cfg, axis), theta < half)
+
+
+@pytest.mark.parametrize("half_deg", [10.0, 35.0, 60.0])
+def test_cone_tilted_camera_axis(half_deg: float) -> None:
+    """With an arbitrary (tilted) unit camera axis, in view iff the angle to that axis is below the half-angle."""
+    cfg = dataclasses.replace(MarkerConfig(), fov_half_angle_deg=half_deg)
+    rng = np.random.default_rng(10)
+    n = 20_000
+    axis = unit(rng.normal(size=(n, 3)))
+    half = math.radians(half_deg)
+    theta = np.where(rng.random(n) < 0.5, rng.uniform(0, math.pi, n), half + rng.uniform(-1e-3, 1e-3, n))
+    theta = np.where(np.abs(theta - half) < 1e-6, half + 2e-6, theta)
+    e = at_angle(axis, theta, rng.uniform(0, 2 * math.pi, n), rng.uniform(0.1, 5.0, n))
+    np.testing.assert_array_equal(marker_in_view(e, cfg, axis), theta < half)
+
+
+def test_cone_tilted_axis_differs_from_straight_down() -> None:
+    """A marker straight below is lost when the camera tilts by more than the half-angle, kept when by less."""
+    cfg = MarkerConfig()  # 35 deg half-angle
+    e = np.array([[0.0, 0.0, -2.0], [0.0, 0.0, -2.0]])
+    tilt = np.radians([34.0, 36.0])
+    axis = np.stack([np.sin(tilt), np.zeros(2), -np.cos(tilt)], axis=1)
+    np.testing.assert_array_equal(marker_in_view(e, cfg, axis), [True, False])
+    # a marker 36 deg off straight-down is seen by a camera tilted towards it by 36 deg
+    e2 = np.array([[2.0 * math.tan(math.radians(36.0)), 0.0, -2.0]])
+    assert not marker_in_view(e2, cfg)[0]
+    assert marker_in_view(e2, cfg, axis[1:])[0]
+
+
+def test_marker_behind_camera_never_in_view() -> None:
+    """A marker above the camera (opposite the optical axis) is never seen."""
+    cfg = dataclasses.replace(MarkerConfig(), fov_half_angle_deg=89.0)
+    e = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 2.0], [1.0, 0.0, 0.0]])
+    assert not marker_in_view(e, cfg).any()
+
+
+def test_cone_range_limits() -> None:
+    """On the axis, the marker is decoded iff min_range <= distance <= max_range."""
+    cfg = dataclasses.replace(MarkerConfig(), min_range_m=0.4, max_range_m=6.0)
+    d = np.array([0.4 * (1 - 1e-9), 0.4 * (1 + 1e-9), 3.0, 6.0 * (1 - 1e-9), 6.0 * (1 + 1e-9), 50.0])
+    e = np.zeros((d.size, 3))
+    e[:, 2] = -d
+    np.testing.assert_array_equal(marker_in_view(e, cfg), [False, True, True, True, False, False])
+    # off-axis, the full distance (not the height) counts
+    e2 = np.array([[3.0, 0.0, -5.0], [3.0, 0.0, -5.3]])  # 5.83 m and 6.08 m, both about 31 deg off-axis
+    np.testing.assert_array_equal(marker_in_view(e2, cfg), [True, False])
+
+
+def test_detector_loses_marker_exactly_when_it_leaves_the_cone() -> None:
+    """A child drifting sideways: frames stay valid until the truth leaves the cone, then stop `latency` steps later."""
+    n, steps, h = 8, 60, 1.5
+    cfg = ideal()
+    det = detector(n, cfg, seed=11)
+    lat = det.latency_steps.copy()
+    half = math.radians(cfg.fov_half_angle_deg)
+    speed = 0.04  # m per step
+    x = speed * np.arange(steps)
+    angle = np.arctan2(x, h)
+    assert np.all(np.abs(angle - half) > 1e-6)
+    k_exit = int(np.argmax(angle > half))
+    assert 0 < k_exit < steps - 9
+    for k in range(steps):
+        e = np.zeros((n, 3))
+        e[:, 0] = x[k]
+        e[:, 2] = -h
+        out = det.step(e)
+        capture = k - lat
+        expected = (capture >= 0) & (capture < k_exit)
+        np.testing.assert_array_equal(out.valid, expected, err_msg=f"step {k}")
+
+
+def test_detector_uses_the_given_camera_axis() -> None:
+    """Passing a tilted cam_axis_W to step() changes visibility exactly as marker_in_view says."""
+    n = 4
+    det = detector(n, ideal(latency_min_steps=0, latency_max_steps=0), seed=12)
+    e = below(n)
+    tilt = np.radians([0.0, 20.0, 34.9, 35.1])
+    axis = np.stack([np.sin(tilt), np.zeros(n), -np.cos(tilt)], axis=1)
+    out = det.step(e, axis)
+    np.testing.assert_array_equal(out.valid, [True, True, True, False])
+
+
+def test_same_seed_same_readings() -> None:
+    """Two detectors on equal seeds deliver identical readings."""
+    outs = []
+    for _ in range(2):
+        det = detector(50, MarkerConfig(), seed=13)
+        outs.append([det.step(below(50)).e_xy_m for _ in range(15)])
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(a, b)
