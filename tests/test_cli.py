@@ -89,12 +89,6 @@ def test_invalid_toml_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFix
     assert_one_error_line(err, [str(bad)])
 
 
-@pytest.mark.xfail(
-    raises=UnicodeDecodeError,
-    reason="load_config catches only OSError when reading the file: a non-UTF-8 --config file escapes as "
-    "UnicodeDecodeError (traceback, exit code 1) instead of one 'skydock: error:' line and exit code 2",
-    strict=True,
-)
 def test_non_utf8_config_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A --config file that is not UTF-8 gives exit code 2 and one error line naming the file."""
     bad = tmp_path / "latin1.toml"

@@ -367,13 +367,6 @@ def test_missing_and_invalid_toml_files(tmp_path: Path) -> None:
     assert "bad.toml" in one_line(exc)
 
 
-NON_UTF8_REASON = (
-    "load_config wraps only OSError around Path.read_text; a config file that is not UTF-8 "
-    "(e.g. saved as Latin-1 with an accented comment) raises UnicodeDecodeError instead of a one-line ConfigError"
-)
-
-
-@pytest.mark.xfail(raises=UnicodeDecodeError, reason=NON_UTF8_REASON, strict=True)
 def test_non_utf8_toml_file_is_a_config_error(tmp_path: Path) -> None:
     """A config file that is not valid UTF-8 is a one-line ConfigError naming the file."""
     bad = tmp_path / "latin1.toml"

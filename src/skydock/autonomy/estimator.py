@@ -85,6 +85,7 @@ class RelativeStateEstimator:
         the child's landing gear to the deck (range minus mounting offset; ignored where not valid).
         """
         cfg = self.cfg
+        ft = self.c.dtype.type
         f = self.e_rtk_f
         f += v_rel_m_s * self.dt
         f += cfg.rtk_gain * (e_rtk_m - f)
@@ -96,8 +97,8 @@ class RelativeStateEstimator:
             ref_xy = self._hist.reshape(-1, 2)[src * self._hist.shape[1] + self._rows]
         else:
             ref_xy = f[:, :2]
-        innov_xy = marker_e_xy_m - ref_xy - self.c[:, :2]
-        ft = self.c.dtype.type
+        # rows without a delivery may carry 0 or NaN: they must not touch the correction
+        innov_xy = np.where(marker_valid[:, None], marker_e_xy_m - ref_xy - self.c[:, :2], ft(0.0))
         gain = np.where(marker_valid, np.where(self.ever_seen, ft(cfg.marker_gain), ft(1.0)), ft(0.0))
         self.c[:, :2] += gain[:, None] * innov_xy
         self.ever_seen |= marker_valid
