@@ -20,6 +20,7 @@ from skydock.errors import SkydockError
 COMMAND_MODULES: tuple[str, ...] = (
     "skydock.commands.core",
     "skydock.commands.learning",
+    "skydock.commands.evaluate",
     "skydock.fieldlog.cli",
 )
 

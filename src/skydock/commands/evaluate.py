@@ -1,0 +1,305 @@
+"""``skydock evaluate``: held-out evaluation of controllers on common episodes.
+
+Writes into the run folder: the resolved ``config.toml``, ``metrics.json`` (per-controller
+metrics, paired comparisons, paper targets, seeds), ``episodes.csv`` (one row per
+controller x episode, with outcome and failure class), the figures and ``report.md``.
+:func:`run_evaluation` is the same thing as a function, for ``skydock reproduce``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from skydock.cli import add_config_arguments
+from skydock.config import SkydockConfig, load_config, to_toml
+from skydock.controllers.base import Controller
+from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
+from skydock.errors import SkydockError
+from skydock.evaluation.campaign import (
+    DEFAULT_BATCH,
+    DEFAULT_EPISODES,
+    DEFAULT_SEED,
+    EpisodeTable,
+    evaluate_controllers,
+)
+from skydock.evaluation.failure_classes import (
+    FailureClassConfig,
+    FailureLabels,
+    label_failures,
+    signature_details,
+    signature_rates,
+)
+from skydock.evaluation.metrics import all_paired_comparisons, controller_metrics
+from skydock.evaluation.report import (
+    FIG_FAILURES,
+    FIG_HELDOUT,
+    FIG_TRACES,
+    PAPER_TARGETS,
+    PaperTarget,
+    check_paper_targets,
+    plot_failure_classes,
+    plot_heldout_comparison,
+    plot_traces,
+    write_report,
+)
+from skydock.rng import SEED_SPACE_EVAL, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
+from skydock.runio import prepare_run_dir, write_json_atomic, write_text_atomic
+from skydock.sim.outcomes import Outcome
+from skydock.sim.terminal import EPISODE_FIELDS
+
+METRICS_SCHEMA = "skydock-evaluation/1"
+WORLDS = ("terminal", "rigid")
+_SPACE_NAMES = {SEED_SPACE_TRAIN: "train", SEED_SPACE_TUNE: "tune", SEED_SPACE_EVAL: "eval"}
+_OUTCOME_LABELS = {int(o): o.label for o in Outcome}
+
+
+def parse_controller_names(text: str) -> list[str]:
+    """``"ppo,pd"`` -> ``["ppo", "pd"]``; unknown or empty names raise :class:`SkydockError`."""
+    names: list[str] = []
+    for part in text.split(","):
+        name = part.strip().lower()
+        if not name:
+            continue
+        if name not in CONTROLLER_NAMES:
+            raise SkydockError(
+                f"unknown controller {name!r} in --controllers; choose from {', '.join(CONTROLLER_NAMES)}"
+            )
+        if name not in names:
+            names.append(name)
+    if not names:
+        raise SkydockError(f"--controllers is empty; choose from {', '.join(CONTROLLER_NAMES)}")
+    return names
+
+
+def failure_class_config(cfg: SkydockConfig) -> FailureClassConfig:
+    """The thresholds from the root config once it has an ``evaluation.failure_classes`` section, else defaults."""
+    section = getattr(getattr(cfg, "evaluation", None), "failure_classes", None)
+    return section if isinstance(section, FailureClassConfig) else FailureClassConfig()
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _fmt(v: float) -> str:
+    return "" if not np.isfinite(v) else f"{v:.6g}"
+
+
+def episodes_csv(tables: Mapping[str, EpisodeTable], labels: Mapping[str, FailureLabels]) -> str:
+    """One row per controller x episode: indices, outcome, failure class and signature, every field."""
+    fields = [k for k in EPISODE_FIELDS if k != "outcome"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(
+        ["controller", "episode", "batch", "row", "outcome", "success", "failure_class", "failure_signature", *fields]
+    )
+    for name, t in tables.items():
+        lab = labels[name]
+        outcome = t.outcome
+        cols = [np.asarray(t[k], dtype=float) for k in fields]
+        ep, bt, rw = t["episode"], t["batch"], t["row"]
+        for i in range(t.n):
+            o = int(outcome[i])
+            w.writerow(
+                [
+                    name,
+                    int(ep[i]),
+                    int(bt[i]),
+                    int(rw[i]),
+                    _OUTCOME_LABELS[o],
+                    int(o == Outcome.SUCCESS),
+                    lab.failure_class[i],
+                    lab.signature[i],
+                    *(_fmt(c[i]) for c in cols),
+                ]
+            )
+    return buf.getvalue()
+
+
+def build_metrics(
+    tables: Mapping[str, EpisodeTable],
+    labels: Mapping[str, FailureLabels],
+    cfg: SkydockConfig,
+    fc: FailureClassConfig,
+    world: str = "terminal",
+    policy: Mapping[str, Any] | None = None,
+    targets: Sequence[PaperTarget] = PAPER_TARGETS,
+) -> dict[str, Any]:
+    """The ``metrics.json`` dict."""
+    meta = next(iter(tables.values())).meta
+    controllers: dict[str, Any] = {}
+    for name, t in tables.items():
+        m = controller_metrics(t)
+        lab = labels[name]
+        m["failure_classes"] = lab.counts()
+        m["failure_signatures"] = lab.signature_counts()
+        m["failure_signature_details"] = signature_details(lab, t.outcome)
+        m["signature_rates"] = signature_rates(lab, t.outcome)
+        m["wall_s"] = t.meta.get("wall_s")
+        controllers[name] = m
+    metrics: dict[str, Any] = {
+        "schema": METRICS_SCHEMA,
+        "world": world,
+        "episodes": meta["episodes"],
+        "seed": meta["seed"],
+        "seed_space": meta["seed_space"],
+        "seed_space_name": _SPACE_NAMES.get(meta["seed_space"], "custom"),
+        "difficulty": meta["difficulty"],
+        "batch": meta["batch"],
+        "batch_sizes": meta["batch_sizes"],
+        "batch_seeds": meta["batch_seeds"],
+        "max_steps": meta["max_steps"],
+        "control_dt_s": cfg.timing.control_dt_s,
+        "time_limit_s": cfg.episode.time_limit_s,
+        "policy": dict(policy) if policy else None,
+        "failure_class_thresholds": fc.as_dict(),
+        "controllers": controllers,
+        "paired": all_paired_comparisons(tables),
+    }
+    metrics["paper_targets"] = check_paper_targets(metrics, targets)
+    return metrics
+
+
+def run_evaluation(
+    cfg: SkydockConfig,
+    controllers: Sequence[Controller] | Mapping[str, Controller],
+    out_dir: str | Path,
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = DEFAULT_SEED,
+    difficulty: float = 1.0,
+    batch: int = DEFAULT_BATCH,
+    trace_episodes: int = 6,
+    force: bool = False,
+    policy_path: str | Path | None = None,
+    world: str = "terminal",
+    extra_sections: Mapping[str, str] | Sequence[tuple[str, str]] | None = None,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """Evaluate in the held-out seed space and write the run folder; returns the metrics dict."""
+    if world != "terminal":
+        raise SkydockError(
+            f"world {world!r} is not available yet: the rigid-body (MuJoCo) world comes with a later issue; "
+            "use --world terminal"
+        )
+    if episodes < 1:
+        raise SkydockError(f"--episodes must be at least 1, got {episodes}")
+    if batch < 1:
+        raise SkydockError(f"--batch must be at least 1, got {batch}")
+    if not 0.0 <= difficulty <= 1.0:
+        raise SkydockError(f"--difficulty must be in [0, 1], got {difficulty}")
+    out = prepare_run_dir(out_dir, force=force)
+    t0 = time.perf_counter()
+    write_text_atomic(out / "config.toml", to_toml(cfg))
+    tables = evaluate_controllers(
+        controllers,
+        cfg,
+        episodes=episodes,
+        seed=seed,
+        seed_space=SEED_SPACE_EVAL,
+        difficulty=difficulty,
+        batch=batch,
+        trace_episodes=trace_episodes,
+    )
+    fc = failure_class_config(cfg)
+    labels = {name: label_failures(t, fc) for name, t in tables.items()}
+    policy = None
+    if policy_path is not None:
+        p = Path(policy_path)
+        policy = {"path": str(p), "sha256": _sha256(p)}
+    metrics = build_metrics(tables, labels, cfg, fc, world=world, policy=policy)
+    write_text_atomic(out / "episodes.csv", episodes_csv(tables, labels))
+    if figures:
+        plot_heldout_comparison(metrics, tables, out / FIG_HELDOUT)
+        plot_failure_classes(metrics, out / FIG_FAILURES)
+        g = cfg.autonomy.gate
+        plot_traces(tables, out / FIG_TRACES, tau_max_s=g.tau_max_s, r_gate_m=g.r_gate_m)
+    metrics["wall_s"] = time.perf_counter() - t0
+    write_report(out, metrics, PAPER_TARGETS, extra_sections)
+    write_json_atomic(out / "metrics.json", metrics)  # last: its presence marks a complete run
+    return metrics
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    if args.world != "terminal":
+        raise SkydockError(
+            f"world {args.world!r} is not available yet: the rigid-body (MuJoCo) world comes with a later issue; "
+            "use --world terminal"
+        )
+    names = parse_controller_names(args.controllers)
+    if args.policy is not None and "ppo" not in names:
+        raise SkydockError("--policy is only used by the ppo controller, which is not in --controllers")
+    if args.episodes < 1:
+        raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
+    cfg = load_config(args.config, args.overrides)
+    controllers = [make_controller(n, cfg, args.policy) for n in names]
+    policy_path = None
+    if "ppo" in names:
+        from skydock.controllers.policy import shipped_policy_path
+
+        policy_path = Path(args.policy) if args.policy is not None else shipped_policy_path()
+    metrics = run_evaluation(
+        cfg,
+        controllers,
+        args.out,
+        episodes=args.episodes,
+        seed=args.seed,
+        difficulty=args.difficulty,
+        batch=args.batch,
+        trace_episodes=args.traces,
+        force=args.force,
+        policy_path=policy_path,
+        world=args.world,
+    )
+    for name, m in metrics["controllers"].items():
+        lo, hi = m["success_ci95"]
+        med = m["median_planar_error_m"]
+        print(
+            f"{name:8s} success {100 * m['success_rate']:6.2f} % [{100 * lo:.2f}, {100 * hi:.2f}]  "
+            f"median r_xy {'n/a' if med is None else f'{100 * med:.2f} cm'}  failures {m['failures']}"
+        )
+    for t in metrics["paper_targets"]:
+        print(f"paper target {t['key']}: {t['verdict']}")
+    print(f"wrote {args.out} ({metrics['wall_s']:.1f} s)", file=sys.stderr)
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="held-out evaluation of controllers on common episodes; writes metrics.json, episodes.csv, figures, report.md",
+    )
+    add_config_arguments(p)
+    p.add_argument("--policy", metavar="FILE", help="policy file for the ppo controller (default: the shipped policy)")
+    p.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLER_NAMES),
+        help=f"comma-separated controllers to compare (default {','.join(CONTROLLER_NAMES)})",
+    )
+    p.add_argument(
+        "--episodes", type=int, default=DEFAULT_EPISODES, help="episodes per controller (default %(default)s)"
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=DEFAULT_SEED,
+        help="campaign seed, drawn in the held-out seed space (default %(default)s)",
+    )
+    p.add_argument(
+        "--difficulty", type=float, default=1.0, help="curriculum difficulty of the episodes, 0..1 (default 1)"
+    )
+    p.add_argument("--batch", type=int, default=DEFAULT_BATCH, help="episodes simulated at once (default %(default)s)")
+    p.add_argument("--traces", type=int, default=6, help="episodes with per-step traces for the figure (default 6)")
+    p.add_argument("--world", choices=WORLDS, default="terminal", help="simulation world (only terminal for now)")
+    p.add_argument("--out", required=True, metavar="DIR", help="run folder")
+    p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
+    p.set_defaults(func=_evaluate)

@@ -1,0 +1,238 @@
+"""Held-out evaluation campaigns: every controller on exactly the same episodes.
+
+:func:`evaluate_controllers` runs each controller on ``episodes`` terminal-recovery
+episodes in the held-out seed space (:data:`~skydock.rng.SEED_SPACE_EVAL`). The
+episodes are split into batches of at most ``batch`` rows; batch ``b`` is one
+:class:`~skydock.sim.terminal.TerminalRecoverySim` of that many rows, seeded with
+:func:`batch_seed` ``(seed, b)``, every row reset together at t = 0 and no auto-reset,
+stepped until every row has ended (at most ``max_steps``): the episodes of batch ``b``
+are those that ``sim.reset(seed=batch_seed(seed, b))`` starts. Because all random streams
+come from ``(batch seed, seed space)`` and are drawn whatever the controller does, the
+controllers see the same initial conditions, disturbances and sensor noise (common
+random numbers); this is checked after the run.
+
+The set of episodes is defined by ``(seed, seed_space, difficulty, episodes, batch)``
+and the config; all of them are recorded in the table's ``meta``.
+
+Every episode is kept (none is dropped); per-episode arrays hold every field of
+:data:`~skydock.sim.terminal.EPISODE_FIELDS` plus ``episode``, ``batch`` and ``row``.
+Optionally, short per-step traces of the first ``trace_episodes`` episodes are recorded
+for figures (true planar error, height gap, s_V, tau_V, gate authorisation).
+
+Controllers are called on whole batches, and, once most rows have ended, on the running
+rows only: a controller must act on each row independently (as every
+:class:`~skydock.controllers.base.Controller` does). Results are bit-for-bit
+reproducible for the same arguments.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from skydock.autonomy.observation import S_V, TAU_V
+from skydock.config import SkydockConfig
+from skydock.controllers.base import Controller
+from skydock.rng import SEED_SPACE_EVAL
+from skydock.sim.outcomes import Outcome
+from skydock.sim.terminal import EPISODE_FIELDS, TerminalRecoverySim
+
+DEFAULT_EPISODES = 2000
+DEFAULT_SEED = 0  # seeds are drawn in SEED_SPACE_EVAL, disjoint from training and tuning
+DEFAULT_BATCH = 2000
+INDEX_FIELDS: tuple[str, ...] = ("episode", "batch", "row")
+TRACE_FIELDS: tuple[str, ...] = ("t_s", "planar_error_m", "gap_m", "s_V", "tau_V_s", "gate_authorized")
+# Fields that depend only on the episode (not on the controller): equal across controllers.
+CRN_FIELDS: tuple[str, ...] = ("initial_radius_m", "initial_height_m")
+
+
+@dataclass
+class EpisodeTable(Mapping[str, np.ndarray]):
+    """One controller's episodes: a mapping field -> array over episodes.
+
+    ``traces`` (when recorded): each of :data:`TRACE_FIELDS` as an array
+    (trace episodes, max_steps + 1), NaN after the episode ended.
+    """
+
+    controller: str
+    columns: dict[str, np.ndarray]
+    traces: dict[str, np.ndarray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.columns[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.columns)
+
+    def __len__(self) -> int:
+        return len(self.columns)
+
+    @property
+    def n(self) -> int:
+        return int(self.columns["outcome"].shape[0])
+
+    @property
+    def outcome(self) -> np.ndarray:
+        return self.columns["outcome"].astype(np.int64)
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.outcome == int(Outcome.SUCCESS)
+
+
+def batch_seed(seed: int, batch: int) -> int:
+    """Simulator seed of batch ``batch`` of a campaign with seed ``seed`` (63-bit)."""
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(batch),))
+    lo, hi = ss.generate_state(2, dtype=np.uint32)
+    return int((int(hi) << 32 | int(lo)) >> 1)
+
+
+def batch_sizes(episodes: int, batch: int) -> list[int]:
+    """Rows per batch: full batches of ``batch`` rows, the remainder last."""
+    if episodes < 1:
+        raise ValueError("episodes must be >= 1")
+    if batch < 1:
+        raise ValueError("batch must be >= 1")
+    full, rest = divmod(episodes, batch)
+    return [batch] * full + ([rest] if rest else [])
+
+
+def _as_mapping(controllers: Sequence[Controller] | Mapping[str, Controller]) -> dict[str, Controller]:
+    if isinstance(controllers, Mapping):
+        out = dict(controllers)
+    else:
+        out = {}
+        for c in controllers:
+            if c.name in out:
+                raise ValueError(f"two controllers are named {c.name!r}")
+            out[c.name] = c
+    if not out:
+        raise ValueError("no controllers to evaluate")
+    return out
+
+
+def _run_batch(
+    sim: TerminalRecoverySim, seed: int, controller: Controller, n_trace: int
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """One episode per row (``sim.reset(seed=seed)``); the per-episode arrays and the first rows' traces."""
+    n = sim.n
+    cols = {k: np.full(n, np.nan) for k in EPISODE_FIELDS}
+    ended = np.zeros(n, dtype=bool)
+    obs = sim.reset(seed=seed)
+    T = sim.max_steps + 1
+    tr = {k: np.full((n_trace, T), np.nan) for k in TRACE_FIELDS}
+    rows = np.arange(n_trace)
+    alive = np.ones(n_trace, dtype=bool)
+
+    def record(step: int) -> None:
+        e = sim.p_M[rows] - sim.p_C[rows]
+        a = alive
+        tr["t_s"][a, step] = step * sim.dt
+        tr["planar_error_m"][a, step] = np.hypot(e[a, 0], e[a, 1])
+        tr["gap_m"][a, step] = -e[a, 2]
+        tr["s_V"][a, step] = obs[rows[a], S_V]
+        tr["tau_V_s"][a, step] = obs[rows[a], TAU_V]
+        tr["gate_authorized"][a, step] = sim.gate.authorized[rows[a]]
+
+    if n_trace:
+        record(0)
+    for step in range(1, sim.max_steps + 1):
+        live = ~ended
+        if 2 * int(np.count_nonzero(live)) > n:
+            action = controller.act(obs)
+        else:  # most rows have ended (they are frozen): act for the running ones only
+            action = np.zeros((n, 3), dtype=np.float32)
+            action[live] = controller.act(obs[live])
+        res = sim.step(action)
+        obs = res.obs
+        if n_trace:
+            record(step)  # the step that ends an episode is still recorded
+        if res.done_rows.size:
+            for k, v in res.episodes.items():
+                cols[k][res.done_rows] = v
+            ended[res.done_rows] = True
+            if n_trace:
+                alive &= ~ended[:n_trace]
+            if ended.all():
+                break
+    if not ended.all():  # cannot happen: the time limit truncates every running row
+        raise RuntimeError(f"{int((~ended).sum())} episodes did not end within {sim.max_steps} steps")
+    return cols, tr
+
+
+def evaluate_controllers(
+    controllers: Sequence[Controller] | Mapping[str, Controller],
+    cfg: SkydockConfig | None = None,
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = DEFAULT_SEED,
+    seed_space: int = SEED_SPACE_EVAL,
+    difficulty: float = 1.0,
+    batch: int = DEFAULT_BATCH,
+    trace_episodes: int = 0,
+) -> dict[str, EpisodeTable]:
+    """Run every controller on the same ``episodes`` episodes; one table per controller name."""
+    cfg = cfg if cfg is not None else SkydockConfig()
+    ctrl = _as_mapping(controllers)
+    sizes = batch_sizes(int(episodes), int(batch))
+    seeds = [batch_seed(seed, b) for b in range(len(sizes))]
+    n_trace = max(0, min(int(trace_episodes), sizes[0]))
+    sims: dict[int, TerminalRecoverySim] = {}
+    tables: dict[str, EpisodeTable] = {}
+    try:
+        for name, controller in ctrl.items():
+            t0 = time.perf_counter()
+            parts: list[dict[str, np.ndarray]] = []
+            traces: dict[str, np.ndarray] = {}
+            for b, (rows, s) in enumerate(zip(sizes, seeds)):
+                sim = sims.get(rows)
+                if sim is None:
+                    sim = sims[rows] = TerminalRecoverySim(
+                        rows, cfg, seed=s, seed_space=seed_space, difficulty=difficulty, auto_reset=False
+                    )
+                cols, tr = _run_batch(sim, s, controller, n_trace if b == 0 else 0)
+                cols["batch"] = np.full(rows, b, dtype=np.int64)
+                cols["row"] = np.arange(rows, dtype=np.int64)
+                parts.append(cols)
+                if b == 0:
+                    traces = tr if n_trace else {}
+            columns = {k: np.concatenate([p[k] for p in parts]) for k in (*EPISODE_FIELDS, "batch", "row")}
+            columns["outcome"] = columns["outcome"].astype(np.int64)
+            columns["episode"] = np.arange(int(episodes), dtype=np.int64)
+            meta = {
+                "seed": int(seed),
+                "seed_space": int(seed_space),
+                "difficulty": float(np.clip(difficulty, 0.0, 1.0)),
+                "episodes": int(episodes),
+                "batch": int(batch),
+                "batch_sizes": sizes,
+                "batch_seeds": seeds,
+                "max_steps": next(iter(sims.values())).max_steps,
+                "wall_s": time.perf_counter() - t0,
+            }
+            tables[name] = EpisodeTable(name, columns, traces, meta)
+    finally:
+        for sim in sims.values():
+            sim.close()
+    check_common_episodes(tables)
+    return tables
+
+
+def check_common_episodes(tables: Mapping[str, Mapping[str, np.ndarray]]) -> None:
+    """Raise if the controllers did not see the same episodes (or an episode was dropped)."""
+    names = list(tables)
+    if not names:
+        return
+    ref = tables[names[0]]
+    for name in names:
+        t = tables[name]
+        o = np.asarray(t["outcome"])
+        if np.any(o == int(Outcome.RUNNING)) or np.any(np.isnan(np.asarray(t["length_s"], dtype=float))):
+            raise RuntimeError(f"controller {name}: some episodes have no outcome")
+        for k in CRN_FIELDS:
+            if not np.array_equal(np.asarray(t[k]), np.asarray(ref[k])):
+                raise RuntimeError(f"controllers {names[0]} and {name} did not see the same episodes ({k} differs)")

@@ -1,0 +1,317 @@
+"""Automatic failure classes of held-out episodes, from their log signatures.
+
+The paper ("Failure case analysis") names three failure classes of the held-out
+terminal episodes. Every failed episode is labelled here from the per-episode log
+statistics of the simulator (:data:`skydock.sim.terminal.EPISODE_FIELDS`):
+
+Class 1, late marker acquisition (``class1_late_marker``)
+    signatures ``sv0_inside``: the marker was invisible (s_V = 0) for longer than
+    ``sv0_run_s`` after the child entered r_xy < 0.5 m; ``tau_inside``: the marker
+    staleness tau_V passed tau_max inside that region; ``fast_over_deck_late``: the
+    child crossed the deck faster than ``vxy_over_deck_m_s`` *and* the episode had a
+    late-acquisition context (initial radius above ``initial_radius_m``, or the marker
+    first seen after ``first_marker_late_s`` or never). High lateral speed over the
+    deck alone, without that context, is not a marker failure and is not class 1.
+Class 2, deck-tilt exceedance (``class2_deck_tilt``)
+    signature ``tilt_gate``: the carrier tilt exceeded ``tilt_deg`` during the episode
+    *and* the gate's tilt condition failed for more than ``tilt_fail_s``.
+Class 3, RTK relative-state bias (``class3_rtk_bias``)
+    signatures ``boundary_hold``: the child held near the gate radius with a fresh
+    marker and v_xy ~ 0 for longer than ``boundary_hold_s``; ``estimate_error``: the
+    planar estimate error exceeded ``estimate_error_m`` at some time.
+``other``
+    a failed episode none of these signatures describes.
+
+Precedence when several classes match (``precedence``, default ``"2,1,3"``):
+class 2 first, because the deck tilt is exogenous (sampled with the episode, not
+produced by the controller) and blocks the gate whatever the estimate; class 1 before
+class 3, because a stale marker itself produces a large estimate error, so the class-3
+``estimate_error`` signature is often a consequence of class 1. Every class that
+matched is kept (``FailureLabels.matched``), and the signatures of the winning class are
+recorded per episode (``FailureLabels.signature``), so a reader can re-slice.
+
+Successful episodes get the empty label ``""``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from skydock.config_base import SEC_FAIL, param
+from skydock.errors import ConfigError
+from skydock.sim.outcomes import Outcome
+
+CLASS1 = "class1_late_marker"
+CLASS2 = "class2_deck_tilt"
+CLASS3 = "class3_rtk_bias"
+OTHER = "other"
+FAILURE_CLASSES: tuple[str, ...] = (CLASS1, CLASS2, CLASS3, OTHER)
+CLASS_TITLES: dict[str, str] = {
+    CLASS1: "Class 1: late marker acquisition",
+    CLASS2: "Class 2: deck-tilt exceedance",
+    CLASS3: "Class 3: RTK relative-state bias",
+    OTHER: "other",
+}
+
+# Signatures per class, in reporting order.
+CLASS_SIGNATURES: dict[str, tuple[str, ...]] = {
+    CLASS1: ("sv0_inside", "tau_inside", "fast_over_deck_late"),
+    CLASS2: ("tilt_gate",),
+    CLASS3: ("boundary_hold", "estimate_error"),
+}
+# Context flags (recorded, not classes by themselves). ``hard_touchdown`` / ``offset_touchdown``
+# say how a crash happened (vertical speed or planar offset outside the capture envelope);
+# they need ``final_vertical_speed_m_s`` / ``planar_error_m`` and are False without them.
+CONTEXT_FLAGS: tuple[str, ...] = ("far_start", "late_marker", "fast_over_deck", "hard_touchdown", "offset_touchdown")
+SIGNATURES: tuple[str, ...] = tuple(s for sigs in CLASS_SIGNATURES.values() for s in sigs)
+
+_PRECEDENCES: tuple[str, ...] = tuple(",".join(p) for p in itertools.permutations("123"))
+_CLASS_BY_DIGIT = {"1": CLASS1, "2": CLASS2, "3": CLASS3}
+
+# Episode fields read by the labelling.
+REQUIRED_FIELDS: tuple[str, ...] = (
+    "outcome",
+    "initial_radius_m",
+    "first_marker_s",
+    "sv0_run_inside_max_s",
+    "tau_exceeded_inside",
+    "max_vxy_over_deck_m_s",
+    "tilt_max_deg",
+    "tilt_fail_s",
+    "boundary_hold_max_s",
+    "estimate_error_max_m",
+)
+
+
+@dataclass(frozen=True)
+class FailureClassConfig:
+    """Thresholds of the failure-class signatures (paper, "Failure case analysis")."""
+
+    initial_radius_m: float = param(
+        1.5, unit="m", lo=0.0, hi=100.0, paper=SEC_FAIL, doc="Class 1 context: initial planar radius above this."
+    )
+    first_marker_late_s: float = param(
+        2.0,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        doc="Class 1 context: marker first seen later than this (or never). With the default cone the marker is "
+        "normally seen within 0.5 s of the episode start.",
+    )
+    sv0_run_s: float = param(
+        0.4,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        paper=SEC_FAIL,
+        doc="Class 1: longest s_V = 0 run after entering r_xy < 0.5 m above this.",
+    )
+    vxy_over_deck_m_s: float = param(
+        0.45,
+        unit="m/s",
+        lo=0.0,
+        hi=20.0,
+        paper=SEC_FAIL,
+        doc="Class 1 (with the late context): relative lateral speed over the deck above this.",
+    )
+    tilt_deg: float = param(
+        7.0,
+        unit="deg",
+        lo=0.0,
+        hi=90.0,
+        paper=SEC_FAIL,
+        doc="Class 2: carrier tilt (max of |roll|, |pitch|) above this.",
+    )
+    tilt_fail_s: float = param(
+        0.0,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        doc="Class 2: time with the gate's tilt condition failing above this.",
+    )
+    boundary_hold_s: float = param(
+        2.0,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        paper=SEC_FAIL,
+        doc="Class 3: hold near r_gate with v_xy ~ 0 and a fresh marker longer than this.",
+    )
+    estimate_error_m: float = param(
+        0.05,
+        unit="m",
+        lo=0.0,
+        hi=10.0,
+        paper=SEC_FAIL,
+        doc="Class 3: largest planar estimate error above this (the paper's sustained > 5 cm offset).",
+    )
+    touchdown_vz_m_s: float = param(
+        0.35,
+        unit="m/s",
+        lo=0.0,
+        hi=20.0,
+        doc="Context flag hard_touchdown: a crash with |v_z| at contact above this (the capture envelope's "
+        "success.vertical_speed_max_m_s).",
+    )
+    touchdown_r_m: float = param(
+        0.16,
+        unit="m",
+        lo=0.0,
+        hi=10.0,
+        doc="Context flag offset_touchdown: a crash with r_xy at contact above this (success.planar_radius_max_m).",
+    )
+    precedence: str = param(
+        "2,1,3",
+        unit="-",
+        choices=_PRECEDENCES,
+        doc="Order in which classes win when several match (2: tilt is exogenous; 1 before 3: a stale marker "
+        "causes estimate error).",
+    )
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            where = f"evaluation.failure_classes.{f.name} = {value!r}"
+            if hints[f.name] is str:
+                if value not in (f.metadata.get("choices") or (value,)):
+                    raise ConfigError(f"{where} is not allowed; allowed: one of {', '.join(f.metadata['choices'])}")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                raise ConfigError(f"{where} must be a finite number")
+            lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
+            if (lo is not None and value < lo) or (hi is not None and value > hi):
+                raise ConfigError(f"{where} is out of range; allowed range [{lo}, {hi}] {f.metadata.get('unit', '')}")
+
+    def class_order(self) -> tuple[str, ...]:
+        return tuple(_CLASS_BY_DIGIT[d] for d in self.precedence.split(","))
+
+    def as_dict(self) -> dict[str, float | str]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
+class FailureLabels:
+    """Labels of one episode table (arrays over episodes)."""
+
+    failure_class: np.ndarray  # str: "" for successes, else one of FAILURE_CLASSES
+    signature: np.ndarray  # str: "+"-joined signatures of the winning class ("" / "none")
+    matched: dict[str, np.ndarray]  # bool per class (CLASS1..CLASS3): that class's signature matched
+    flags: dict[str, np.ndarray]  # bool per signature and context flag, over all episodes
+
+    def counts(self) -> dict[str, int]:
+        """Failed episodes per class (every class, zeros included)."""
+        return {c: int(np.count_nonzero(self.failure_class == c)) for c in FAILURE_CLASSES}
+
+    def signature_counts(self) -> dict[str, int]:
+        """Failed episodes per winning signature string."""
+        failed = self.failure_class != ""
+        sigs, n = np.unique(self.signature[failed], return_counts=True)
+        return {str(s): int(k) for s, k in zip(sigs, n)}
+
+
+def signature_details(labels: FailureLabels, outcome: np.ndarray) -> list[dict[str, Any]]:
+    """Per (class, winning signature): the failed episodes, their outcomes and context flags.
+
+    Tells, for example, that the failures a signature labels are all crashes with a hard
+    touchdown, which the signature itself does not say.
+    """
+    o = np.asarray(outcome).astype(np.int64)
+    failed = labels.failure_class != ""
+    out: list[dict[str, Any]] = []
+    keys = sorted({(str(c), str(g)) for c, g in zip(labels.failure_class[failed], labels.signature[failed])})
+    order = {c: i for i, c in enumerate(FAILURE_CLASSES)}
+    for c, g in sorted(keys, key=lambda k: (order[k[0]], k[1])):
+        rows = failed & (labels.failure_class == c) & (labels.signature == g)
+        outcomes = {m.label: int(np.count_nonzero(rows & (o == int(m)))) for m in Outcome}
+        context = {f: int(np.count_nonzero(rows & labels.flags[f])) for f in CONTEXT_FLAGS}
+        out.append(
+            {
+                "failure_class": c,
+                "signature": g,
+                "episodes": int(rows.sum()),
+                "outcomes": {k: v for k, v in outcomes.items() if v},
+                "context": {k: v for k, v in context.items() if v},
+            }
+        )
+    return out
+
+
+def signature_flags(table: Mapping[str, np.ndarray], cfg: FailureClassConfig) -> dict[str, np.ndarray]:
+    """Every signature and context flag (bool per episode), successes included."""
+    missing = [k for k in REQUIRED_FIELDS if k not in table]
+    if missing:
+        raise KeyError(f"episode table lacks field(s) {', '.join(missing)}")
+
+    def col(name: str) -> np.ndarray:
+        return np.asarray(table[name], dtype=float)
+
+    n = np.asarray(table["outcome"]).shape[0]
+    crash = np.asarray(table["outcome"]).astype(np.int64) == int(Outcome.CRASH)
+    vz = col("final_vertical_speed_m_s") if "final_vertical_speed_m_s" in table else np.zeros(n)
+    r_end = col("planar_error_m") if "planar_error_m" in table else np.zeros(n)
+    first = col("first_marker_s")
+    far_start = col("initial_radius_m") > cfg.initial_radius_m
+    late_marker = np.isnan(first) | (first > cfg.first_marker_late_s)
+    fast = col("max_vxy_over_deck_m_s") > cfg.vxy_over_deck_m_s
+    return {
+        "sv0_inside": col("sv0_run_inside_max_s") > cfg.sv0_run_s,
+        "tau_inside": col("tau_exceeded_inside") > 0.5,
+        "fast_over_deck_late": fast & (far_start | late_marker),
+        "tilt_gate": (col("tilt_max_deg") > cfg.tilt_deg) & (col("tilt_fail_s") > cfg.tilt_fail_s),
+        "boundary_hold": col("boundary_hold_max_s") > cfg.boundary_hold_s,
+        "estimate_error": col("estimate_error_max_m") > cfg.estimate_error_m,
+        "far_start": far_start,
+        "late_marker": late_marker,
+        "fast_over_deck": fast,
+        "hard_touchdown": crash & (np.abs(vz) > cfg.touchdown_vz_m_s),
+        "offset_touchdown": crash & (r_end > cfg.touchdown_r_m),
+    }
+
+
+def label_failures(table: Mapping[str, np.ndarray], cfg: FailureClassConfig | None = None) -> FailureLabels:
+    """Label every failed episode (outcome other than SUCCESS) with one class and its signatures."""
+    cfg = cfg if cfg is not None else FailureClassConfig()
+    flags = signature_flags(table, cfg)
+    outcome = np.asarray(table["outcome"]).astype(np.int64)
+    n = outcome.shape[0]
+    failed = outcome != int(Outcome.SUCCESS)
+    matched = {c: np.logical_or.reduce([flags[s] for s in sigs]) & failed for c, sigs in CLASS_SIGNATURES.items()}
+    label = np.full(n, "", dtype=object)
+    signature = np.full(n, "", dtype=object)
+    todo = failed.copy()
+    for c in cfg.class_order():
+        rows = np.flatnonzero(todo & matched[c])
+        for i in rows:
+            label[i] = c
+            signature[i] = "+".join(s for s in CLASS_SIGNATURES[c] if flags[s][i])
+        todo[rows] = False
+    label[todo] = OTHER
+    for i in np.flatnonzero(todo):
+        fault = outcome[i] == int(Outcome.NUMERICAL_FAULT)
+        signature[i] = "numerical_fault" if fault else "none"
+    return FailureLabels(failure_class=label, signature=signature, matched=matched, flags=flags)
+
+
+def signature_rates(labels: FailureLabels, outcome: np.ndarray) -> dict[str, dict[str, float | None]]:
+    """Share of failed and of successful episodes showing each signature.
+
+    A signature that fires as often in successes as in failures does not discriminate;
+    this table says how much each label can be trusted.
+    """
+    ok = np.asarray(outcome).astype(np.int64) == int(Outcome.SUCCESS)
+    out: dict[str, dict[str, float | None]] = {}
+    for name in (*SIGNATURES, *CONTEXT_FLAGS):
+        f = labels.flags[name]
+        out[name] = {
+            "failed": float(f[~ok].mean()) if (~ok).any() else None,
+            "succeeded": float(f[ok].mean()) if ok.any() else None,
+        }
+    return out

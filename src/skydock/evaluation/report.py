@@ -1,0 +1,596 @@
+"""Figures (PNG, matplotlib without pyplot) and the Markdown report of an evaluation.
+
+Held-out figures: :func:`plot_heldout_comparison` (success with 95 % Wilson bars and the
+CDF of the final planar error of successful episodes, per controller),
+:func:`plot_failure_classes` (failure classes per controller) and :func:`plot_traces`
+(representative per-step traces). Training figures, called by the training command:
+:func:`plot_training_reward` (the paper's Fig. "PPO training evidence" (a)) and
+:func:`plot_checkpoint_success` (panel (b)). :func:`write_report` writes ``report.md``
+with a table that compares our numbers with the paper's and says whether each target is
+met.
+
+Figures are drawn on :class:`matplotlib.figure.Figure` objects directly (the Agg
+renderer, no pyplot global state) and written with
+:func:`~skydock.runio.save_figure_atomic`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from skydock.evaluation.failure_classes import CLASS_TITLES, CONTEXT_FLAGS, FAILURE_CLASSES, SIGNATURES
+from skydock.runio import save_figure_atomic, write_text_atomic
+from skydock.sim.outcomes import Outcome
+
+# Figure file names inside a run folder.
+FIG_HELDOUT = "heldout_comparison.png"
+FIG_FAILURES = "failure_classes.png"
+FIG_TRACES = "episode_traces.png"
+FIG_TRAINING_REWARD = "training_reward.png"
+FIG_CHECKPOINT_SUCCESS = "checkpoint_success.png"
+
+_COLORS = {"ppo": "#1f77b4", "pd": "#d62728", "teacher": "#2ca02c"}
+_FALLBACK = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+
+
+def _color(name: str, i: int) -> str:
+    return _COLORS.get(name, _FALLBACK[i % len(_FALLBACK)])
+
+
+def _figure(width: float, height: float, ncols: int = 1, nrows: int = 1) -> tuple[Any, Any]:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, axes
+
+
+# --------------------------------------------------------------------------- paper targets
+
+
+@dataclass(frozen=True)
+class PaperTarget:
+    """One number of the paper and the rule by which our result meets it.
+
+    ``rule``: ``at_least`` (ours >= paper), ``at_most`` (ours <= paper), ``within_ci``
+    (the paper's value lies inside our 95 % interval: a reproduction of a baseline), or
+    ``paired_better`` (``controller`` beats ``versus`` on the same episodes, exact McNemar
+    p < 0.05).
+    """
+
+    key: str
+    description: str
+    controller: str
+    metric: str
+    value: float | None
+    unit: str
+    rule: str
+    versus: str = ""
+
+
+PAPER_TARGETS: tuple[PaperTarget, ...] = (
+    PaperTarget("ppo_success", "PPO held-out success rate", "ppo", "success_rate", 0.9955, "%", "at_least"),
+    PaperTarget(
+        "ppo_median_error", "PPO median planar terminal error", "ppo", "median_planar_error_m", 0.0662, "cm", "at_most"
+    ),
+    PaperTarget("pd_success", "Tuned PD baseline success rate", "pd", "success_rate", 0.784, "%", "within_ci"),
+    PaperTarget(
+        "ppo_beats_pd", "PPO succeeds more often than PD on the same episodes", "ppo", "success_rate", None, "",
+        "paired_better", versus="pd",
+    ),
+)  # fmt: skip
+
+
+def _fmt_value(v: float | None, unit: str) -> str:
+    if v is None or not math.isfinite(v):
+        return "n/a"
+    if unit == "%":
+        return f"{100.0 * v:.2f} %"
+    if unit == "cm":
+        return f"{100.0 * v:.2f} cm"
+    return f"{v:.4g}{(' ' + unit) if unit else ''}"
+
+
+def _paired(metrics: Mapping[str, Any], a: str, b: str) -> dict[str, Any] | None:
+    for p in metrics.get("paired", []):
+        if p["a"] == a and p["b"] == b:
+            return dict(p)
+        if p["a"] == b and p["b"] == a:  # swap the roles
+            q = dict(p)
+            q["a"], q["b"] = a, b
+            q["a_only_success"], q["b_only_success"] = p["b_only_success"], p["a_only_success"]
+            if q.get("success_rate_difference") is not None:
+                q["success_rate_difference"] = -q["success_rate_difference"]
+            return q
+    return None
+
+
+def check_paper_targets(
+    metrics: Mapping[str, Any], targets: Sequence[PaperTarget] = PAPER_TARGETS
+) -> list[dict[str, Any]]:
+    """Each target with our value, ``met`` (True/False, None if not evaluated) and a verdict."""
+    ctrl = metrics.get("controllers", {})
+    out: list[dict[str, Any]] = []
+    for t in targets:
+        row: dict[str, Any] = asdict(t)
+        m = ctrl.get(t.controller)
+        if m is None or (t.versus and t.versus not in ctrl):
+            missing = t.controller if m is None else t.versus
+            row.update(ours=None, met=None, verdict=f"not evaluated ({missing} was not run)")
+            out.append(row)
+            continue
+        if t.rule == "paired_better":
+            p = _paired(metrics, t.controller, t.versus)
+            if p is None:
+                row.update(ours=None, met=None, verdict="not evaluated (no paired comparison)")
+            else:
+                diff, pval = p["success_rate_difference"], p["mcnemar_exact_p"]
+                met = bool(diff is not None and diff > 0 and pval < 0.05)
+                row.update(
+                    ours=diff,
+                    met=met,
+                    verdict=(
+                        f"{'met' if met else 'not met'}: {t.controller} - {t.versus} = {100 * diff:+.2f} points "
+                        f"({p['a_only_success']} vs {p['b_only_success']} discordant episodes, McNemar p = {pval:.2g})"
+                    ),
+                )
+            out.append(row)
+            continue
+        ours = m.get(t.metric)
+        if ours is None or t.value is None:
+            row.update(ours=ours, met=None, verdict="not evaluated (no value)")
+            out.append(row)
+            continue
+        ours_s, paper_s = _fmt_value(ours, t.unit), _fmt_value(t.value, t.unit)
+        if t.rule == "at_least":
+            met = ours >= t.value
+            verdict = f"{ours_s} {'>=' if met else '<'} {paper_s}"
+        elif t.rule == "at_most":
+            met = ours <= t.value
+            verdict = f"{ours_s} {'<=' if met else '>'} {paper_s}"
+        elif t.rule == "within_ci":
+            lo, hi = (m.get(t.metric.replace("_rate", "_ci95")) or [None, None])[:2]
+            if lo is None or hi is None:
+                row.update(ours=ours, met=None, verdict="not evaluated (no interval)")
+                out.append(row)
+                continue
+            met = lo <= t.value <= hi
+            side = "inside" if met else ("below" if t.value < lo else "above")
+            verdict = f"paper's {paper_s} is {side} our 95 % CI [{_fmt_value(lo, t.unit)}, {_fmt_value(hi, t.unit)}]"
+        else:
+            raise ValueError(f"unknown target rule {t.rule!r}")
+        ci = m.get("success_ci95") if t.metric == "success_rate" else None
+        if t.rule == "at_least" and not met and ci and ci[1] is not None and ci[1] >= t.value:
+            verdict += " (the paper's value is inside our 95 % CI)"
+        row.update(ours=ours, met=bool(met), verdict=f"{'met' if met else 'not met'}: {verdict}")
+        out.append(row)
+    return out
+
+
+# --------------------------------------------------------------------------- held-out figures
+
+
+def plot_heldout_comparison(
+    metrics: Mapping[str, Any],
+    tables: Mapping[str, Mapping[str, np.ndarray]],
+    path: str | Path,
+    targets: Sequence[PaperTarget] = PAPER_TARGETS,
+) -> Path:
+    """(left) success rate with 95 % Wilson bars and the paper's values; (right) CDF of the
+    final planar error of successful episodes, per controller (the paper's Fig. (c))."""
+    fig, axes = _figure(11.0, 4.2, ncols=2)
+    ax, bx = axes[0]
+    names = list(metrics["controllers"])
+    for i, name in enumerate(names):
+        m = metrics["controllers"][name]
+        rate = m["success_rate"] or 0.0
+        lo, hi = (v if v is not None else rate for v in m["success_ci95"])
+        ax.bar(i, 100 * rate, color=_color(name, i), alpha=0.85)
+        ax.errorbar(i, 100 * rate, yerr=[[100 * (rate - lo)], [100 * (hi - rate)]], color="k", capsize=6, lw=1.2)
+        ax.text(i, 100 * rate + 1.5, f"{100 * rate:.2f} %", ha="center", va="bottom", fontsize=9)
+        for t in targets:
+            if t.controller == name and t.metric == "success_rate" and t.value is not None:
+                ax.plot([i - 0.4, i + 0.4], [100 * t.value] * 2, "k--", lw=1.2)
+                ax.text(i + 0.42, 100 * t.value, f"paper {100 * t.value:.2f} %", va="center", fontsize=8)
+    ax.set_xticks(range(len(names)), names)
+    ax.set_ylim(0, 110)
+    ax.set_ylabel("held-out success (%)")
+    ax.set_title(f"Success over {metrics.get('episodes', '?')} common episodes (95 % Wilson CI)")
+    ax.grid(axis="y", alpha=0.3)
+
+    median_paper = next((t.value for t in targets if t.metric == "median_planar_error_m" and t.value is not None), None)
+    for i, name in enumerate(names):
+        table = tables.get(name)
+        if table is None:
+            continue
+        ok = np.asarray(table["outcome"]).astype(np.int64) == int(Outcome.SUCCESS)
+        err = np.sort(np.asarray(table["planar_error_m"], dtype=np.float64)[ok]) * 100.0
+        if err.size:
+            y = np.arange(1, err.size + 1) / err.size
+            med = metrics["controllers"][name]["median_planar_error_m"]
+            bx.step(err, y, where="post", color=_color(name, i), label=f"{name} (median {100 * med:.2f} cm)")
+    if median_paper is not None:
+        bx.axvline(
+            100 * median_paper, color="k", ls="--", lw=1.0, label=f"paper PPO median {100 * median_paper:.2f} cm"
+        )
+    bx.set_xlabel("final planar error of successful episodes (cm)")
+    bx.set_ylabel("cumulative fraction")
+    bx.set_ylim(0, 1.02)
+    bx.set_xlim(left=0)
+    bx.grid(alpha=0.3)
+    bx.legend(fontsize=8, loc="lower right")
+    bx.set_title("Planar terminal error (CDF)")
+    fig.tight_layout()
+    return save_figure_atomic(fig, path)
+
+
+def plot_failure_classes(metrics: Mapping[str, Any], path: str | Path) -> Path:
+    """Failed episodes per failure class and controller, as % of the episodes (counts on the bars)."""
+    fig, axes = _figure(9.0, 4.0)
+    ax = axes[0][0]
+    names = list(metrics["controllers"])
+    width = 0.8 / max(len(names), 1)
+    x = np.arange(len(FAILURE_CLASSES))
+    top = 0.0
+    for i, name in enumerate(names):
+        m = metrics["controllers"][name]
+        n = max(int(m["episodes"]), 1)
+        counts = [int(m["failure_classes"].get(c, 0)) for c in FAILURE_CLASSES]
+        pct = [100.0 * k / n for k in counts]
+        top = max(top, *pct)
+        xs = x - 0.4 + width * (i + 0.5)
+        ax.bar(xs, pct, width, color=_color(name, i), label=f"{name} ({m['failures']} failed)")
+        for xi, k, p in zip(xs, counts, pct):
+            ax.text(xi, p, str(k), ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x, [CLASS_TITLES[c].replace(": ", ":\n") for c in FAILURE_CLASSES], fontsize=8)
+    ax.set_ylabel("failed episodes (% of episodes)")
+    ax.set_ylim(0, max(top * 1.2, 1.0))
+    ax.set_title("Failure classes from log signatures")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure_atomic(fig, path)
+
+
+def plot_traces(
+    tables: Mapping[str, Any], path: str | Path, tau_max_s: float | None = None, r_gate_m: float | None = None
+) -> Path | None:
+    """Per-step traces of the first few episodes of each controller (None if none recorded)."""
+    have = [(n, t) for n, t in tables.items() if getattr(t, "traces", None)]
+    if not have:
+        return None
+    fig, axes = _figure(11.0, 7.5, nrows=4)
+    ax_r, ax_h, ax_tau, ax_g = (a[0] for a in axes)
+    for i, (name, t) in enumerate(have):
+        tr, c = t.traces, _color(name, i)
+        k = tr["t_s"].shape[0]
+        for j in range(k):
+            ts = tr["t_s"][j]
+            lab = name if j == 0 else None
+            ax_r.plot(ts, np.maximum(100 * tr["planar_error_m"][j], 0.1), color=c, lw=0.9, alpha=0.7, label=lab)
+            ax_h.plot(ts, tr["gap_m"][j], color=c, lw=0.9, alpha=0.7)
+            ax_tau.plot(ts, tr["tau_V_s"][j], color=c, lw=0.9, alpha=0.7)
+            ax_g.step(ts, tr["gate_authorized"][j] * 0.8 + 1.0 * (i * k + j), where="post", color=c, lw=0.9)
+    if r_gate_m is not None:
+        ax_r.axhline(100 * r_gate_m, color="k", ls="--", lw=0.8, label="r_gate")
+    if tau_max_s is not None:
+        ax_tau.axhline(tau_max_s, color="k", ls="--", lw=0.8, label="tau_max")
+        ax_tau.legend(fontsize=8, loc="upper right")
+    ax_r.set_ylabel("true r_xy (cm)")
+    ax_r.set_yscale("log")
+    ax_r.legend(fontsize=8, loc="upper right")
+    ax_h.set_ylabel("gap to deck (m)")
+    ax_tau.set_ylabel("tau_V (s)")
+    ax_g.set_ylabel("gate open\n(one row/episode)")
+    ax_g.set_yticks([])
+    ax_g.set_xlabel("time (s)")
+    for a in (ax_r, ax_h, ax_tau, ax_g):
+        a.grid(alpha=0.3)
+    ax_r.set_title("Representative held-out episodes (same episodes for every controller)")
+    fig.tight_layout()
+    return save_figure_atomic(fig, path)
+
+
+# --------------------------------------------------------------------------- training figures
+
+
+def _num(v: Any) -> float:
+    """A CSV cell or number as float; empty / None / unparsable -> NaN."""
+    if v is None:
+        return math.nan
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        return float(v)
+    try:
+        return float(str(v).strip())
+    except ValueError:
+        return math.nan
+
+
+def _column(rows: Iterable[Mapping[str, Any]], key: str) -> np.ndarray:
+    return np.array([_num(r.get(key)) for r in rows], dtype=float)
+
+
+def plot_training_reward(
+    csv_rows: Sequence[Mapping[str, Any]], curriculum_end_transitions: float | None, path: str | Path
+) -> Path:
+    """Mean step reward over PPO transitions, the curriculum's end dashed (Fig. (a)).
+
+    ``csv_rows``: dicts (numbers or CSV strings) with ``transitions``,
+    ``mean_step_reward`` and optionally ``difficulty`` (drawn on a second axis).
+    """
+    rows = list(csv_rows)
+    x, y, d = _column(rows, "transitions"), _column(rows, "mean_step_reward"), _column(rows, "difficulty")
+    fig, axes = _figure(7.0, 3.8)
+    ax = axes[0][0]
+    ok = np.isfinite(x) & np.isfinite(y)
+    ax.plot(x[ok], y[ok], color=_COLORS["ppo"], marker="o", ms=3, lw=1.4, label="mean step reward")
+    if curriculum_end_transitions is not None and math.isfinite(float(curriculum_end_transitions)):
+        ax.axvline(float(curriculum_end_transitions), color="k", ls="--", lw=1.0, label="full curriculum difficulty")
+    if np.isfinite(d).any():
+        bx = ax.twinx()
+        okd = np.isfinite(x) & np.isfinite(d)
+        bx.plot(x[okd], d[okd], color="0.5", lw=1.0, alpha=0.7)
+        bx.set_ylabel("curriculum difficulty", color="0.4")
+        bx.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("PPO transitions")
+    ax.set_ylabel("mean step reward")
+    ax.set_title("PPO training: mean step reward")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return save_figure_atomic(fig, path)
+
+
+def plot_checkpoint_success(csv_rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
+    """Deterministic checkpoint success over training with its 95 % interval (Fig. (b)).
+
+    Rows without ``checkpoint_success_rate`` (updates with no checkpoint evaluation) are
+    skipped; the x axis is ``transitions`` where present, else ``update``.
+    """
+    rows = list(csv_rows)
+    s = _column(rows, "checkpoint_success_rate")
+    lo, hi = _column(rows, "checkpoint_success_ci95_low"), _column(rows, "checkpoint_success_ci95_high")
+    x = _column(rows, "transitions")
+    xlabel = "PPO transitions"
+    if not np.isfinite(x[np.isfinite(s)]).all():
+        x, xlabel = _column(rows, "update"), "PPO update"
+    ok = np.isfinite(s) & np.isfinite(x)
+    fig, axes = _figure(7.0, 3.8)
+    ax = axes[0][0]
+    if ok.any():
+        xs, ss = x[ok], 100 * s[ok]
+        lo_ok, hi_ok = np.where(np.isfinite(lo[ok]), 100 * lo[ok], ss), np.where(np.isfinite(hi[ok]), 100 * hi[ok], ss)
+        ax.fill_between(xs, lo_ok, hi_ok, color=_COLORS["ppo"], alpha=0.2, lw=0, label="95 % Wilson CI")
+        ax.plot(xs, ss, color=_COLORS["ppo"], marker="o", ms=4, lw=1.4, label="deterministic checkpoint success")
+        ax.legend(fontsize=8, loc="lower right")
+    else:
+        ax.text(0.5, 0.5, "no checkpoint evaluations", transform=ax.transAxes, ha="center")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 102)
+    ax.set_title("Checkpoint success on independent randomized episodes")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return save_figure_atomic(fig, path)
+
+
+# --------------------------------------------------------------------------- Markdown
+
+
+def _pct(v: float | None, digits: int = 2) -> str:
+    return "n/a" if v is None else f"{100.0 * v:.{digits}f} %"
+
+
+def _cm(v: float | None) -> str:
+    return "n/a" if v is None else f"{100.0 * v:.2f}"
+
+
+def _s(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.2f}"
+
+
+def _table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _results_section(metrics: Mapping[str, Any]) -> str:
+    ctrl = metrics["controllers"]
+    outcome_names = [k for k in next(iter(ctrl.values()))["outcomes"] if k != "running"] if ctrl else []
+    rows = []
+    for name, m in ctrl.items():
+        lo, hi = m["success_ci95"]
+        rows.append(
+            [
+                name,
+                m["episodes"],
+                _pct(m["success_rate"]),
+                f"[{_pct(lo)}, {_pct(hi)}]",
+                _cm(m["median_planar_error_m"]),
+                _cm(m["p90_planar_error_m"]),
+                _s(m["median_time_to_dock_s"]),
+                f"{m['gate_pauses_mean']:.2f} / {m['gate_pauses_total']}"
+                if m["gate_pauses_mean"] is not None
+                else "n/a",
+                *[m["outcomes"][k] for k in outcome_names],
+            ]
+        )
+    header = [
+        "controller",
+        "episodes",
+        "success",
+        "95 % CI (Wilson)",
+        "median r_xy (cm)",
+        "p90 r_xy (cm)",
+        "median time to dock (s)",
+        "gate pauses mean / total",
+        *[f"{k} (n)" for k in outcome_names],
+    ]
+    return (
+        "## Held-out results\n\n"
+        + _table(header, rows)
+        + "\n\nPlanar errors are the true r_xy at the end of the *successful* episodes (as in the paper); "
+        "time to dock over successful episodes.\n"
+    )
+
+
+def _targets_section(checks: Sequence[Mapping[str, Any]]) -> str:
+    rows = []
+    for c in checks:
+        paper = "yes" if c["rule"] == "paired_better" else _fmt_value(c["value"], c["unit"])
+        if c["rule"] == "paired_better":
+            ours = "n/a" if c["ours"] is None else f"{100 * c['ours']:+.2f} points"
+        else:
+            ours = _fmt_value(c["ours"], c["unit"])
+        status = {True: "**met**", False: "**not met**", None: "not evaluated"}[c["met"]]
+        rows.append([c["description"], paper, ours, status, c["verdict"]])
+    return "## Comparison with the paper\n\n" + _table(["target", "paper", "ours", "status", "detail"], rows) + "\n"
+
+
+def _paired_section(metrics: Mapping[str, Any]) -> str:
+    pairs = metrics.get("paired", [])
+    if not pairs:
+        return ""
+    rows = [
+        [
+            f"{p['a']} vs {p['b']}",
+            p["both_success"],
+            p["a_only_success"],
+            p["b_only_success"],
+            p["both_fail"],
+            "n/a" if p["success_rate_difference"] is None else f"{100 * p['success_rate_difference']:+.2f}",
+            f"{p['mcnemar_exact_p']:.3g}",
+        ]
+        for p in pairs
+    ]
+    header = ["pair (A vs B)", "both succeed", "only A", "only B", "both fail", "A - B (points)", "McNemar exact p"]
+    return (
+        "## Paired comparison on common episodes\n\n"
+        "Every controller ran exactly the same episodes (same seeds; identical initial conditions, disturbances "
+        "and sensor noise), so the comparison is paired.\n\n" + _table(header, rows) + "\n"
+    )
+
+
+def _failure_section(metrics: Mapping[str, Any]) -> str:
+    ctrl = metrics["controllers"]
+    rows = [
+        [name, m["failures"], *[m["failure_classes"].get(c, 0) for c in FAILURE_CLASSES]] for name, m in ctrl.items()
+    ]
+    text = "## Failure classes\n\n" + _table(
+        ["controller", "failed", *[CLASS_TITLES[c] for c in FAILURE_CLASSES]], rows
+    )
+    thr = metrics.get("failure_class_thresholds")
+    if thr:
+        text += (
+            "\n\nEvery failed episode is labelled from its log signature (see "
+            "`skydock.evaluation.failure_classes`); precedence when several classes match: "
+            f"{' > '.join('class ' + d for d in str(thr.get('precedence', '2,1,3')).split(','))}. "
+            "Thresholds: " + ", ".join(f"`{k}` = {v}" for k, v in thr.items() if k != "precedence") + ".\n"
+        )
+    sig_rows = []
+    for name, m in ctrl.items():
+        details = m.get("failure_signature_details")
+        if details is not None:
+            for d in details:
+                outcomes = ", ".join(f"{k} {v}" for k, v in d["outcomes"].items())
+                context = ", ".join(f"`{k}` {v}" for k, v in d["context"].items()) or "-"
+                sig_rows.append(
+                    [name, CLASS_TITLES[d["failure_class"]], f"`{d['signature']}`", d["episodes"], outcomes, context]
+                )
+        else:
+            for sig, k in sorted(m.get("failure_signatures", {}).items(), key=lambda kv: -kv[1]):
+                sig_rows.append([name, "", f"`{sig}`", k, "", ""])
+    if sig_rows:
+        header = ["controller", "class", "winning signature", "failed episodes", "outcomes", "context flags"]
+        text += "\n### Winning signatures\n\n" + _table(header, sig_rows) + "\n"
+    rate_rows = []
+    for name, m in ctrl.items():
+        rates = m.get("signature_rates", {})
+        for sig in (*SIGNATURES, *CONTEXT_FLAGS):
+            r = rates.get(sig)
+            if r is not None:
+                f_rate, s_rate = r["failed"], r["succeeded"]
+                if sig in CONTEXT_FLAGS or f_rate is None or s_rate is None:
+                    note = "context" if sig in CONTEXT_FLAGS else ""
+                elif f_rate == 0.0:
+                    note = ""
+                else:
+                    note = "yes" if f_rate >= 2.0 * s_rate else "**no**: as common in successes"
+                rate_rows.append([name, f"`{sig}`", _pct(f_rate, 1), _pct(s_rate, 1), note])
+    if rate_rows:
+        text += (
+            "\n### How discriminating is each signature?\n\n"
+            "Share of failed and of successful episodes that show each signature (and context flag). A signature "
+            "that is about as common in successes as in failures (here: less than twice as common in failures) "
+            "does not explain a failure; the failures it labels deserve a closer look. `hard_touchdown` / "
+            "`offset_touchdown` mark crashes with |v_z| or r_xy outside the capture envelope at contact.\n\n"
+            + _table(
+                ["controller", "signature", "in failed episodes", "in successful episodes", "discriminates"], rate_rows
+            )
+            + "\n"
+        )
+    return text
+
+
+def _campaign_section(metrics: Mapping[str, Any]) -> str:
+    items = [
+        ("world", metrics.get("world")),
+        ("episodes per controller", metrics.get("episodes")),
+        ("seed", metrics.get("seed")),
+        ("seed space", f"{metrics.get('seed_space')} ({metrics.get('seed_space_name', '')})"),
+        ("difficulty", metrics.get("difficulty")),
+        ("batches (rows)", metrics.get("batch_sizes")),
+        ("time limit (s)", metrics.get("time_limit_s")),
+        ("policy", (metrics.get("policy") or {}).get("path", "n/a")),
+        ("policy sha256", (metrics.get("policy") or {}).get("sha256", "n/a")),
+        ("wall time (s)", None if metrics.get("wall_s") is None else f"{metrics['wall_s']:.2f}"),
+    ]
+    lines = [f"- {k}: {v}" for k, v in items if v is not None]
+    return "## Campaign\n\n" + "\n".join(lines) + "\n\nResolved config: [`config.toml`](config.toml).\n"
+
+
+def write_report(
+    run_dir: str | Path,
+    metrics: Mapping[str, Any],
+    paper_targets: Sequence[PaperTarget] | None = PAPER_TARGETS,
+    extra_sections: Mapping[str, str] | Sequence[tuple[str, str]] | None = None,
+    title: str = "skydock held-out evaluation",
+) -> Path:
+    """Write ``run_dir/report.md`` from the metrics (the ``metrics.json`` dict); returns its path.
+
+    ``paper_targets``: the numbers to compare against (None: no comparison table);
+    ``extra_sections``: ``(title, markdown)`` pairs appended at the end (e.g. training).
+    Figures present in ``run_dir`` are linked.
+    """
+    run_dir = Path(run_dir)
+    parts = [f"# {title}\n"]
+    if metrics.get("controllers"):
+        parts.append(_campaign_section(metrics))
+        parts.append(_results_section(metrics))
+        if paper_targets:
+            parts.append(_targets_section(check_paper_targets(metrics, paper_targets)))
+        parts.append(_paired_section(metrics))
+        parts.append(_failure_section(metrics))
+    figs = [
+        (FIG_HELDOUT, "Held-out success (95 % CI) and planar-error CDF"),
+        (FIG_FAILURES, "Failure classes per controller"),
+        (FIG_TRACES, "Representative episode traces"),
+        (FIG_TRAINING_REWARD, "PPO training: mean step reward"),
+        (FIG_CHECKPOINT_SUCCESS, "PPO training: checkpoint success"),
+    ]
+    present = [(f, cap) for f, cap in figs if (run_dir / f).is_file()]
+    if present:
+        parts.append("## Figures\n\n" + "\n\n".join(f"![{cap}]({f})" for f, cap in present) + "\n")
+    if extra_sections:
+        items = extra_sections.items() if isinstance(extra_sections, Mapping) else extra_sections
+        for head, body in items:
+            parts.append(f"## {head}\n\n{body.rstrip()}\n")
+    text = "\n".join(p for p in parts if p)
+    return write_text_atomic(run_dir / "report.md", text)
