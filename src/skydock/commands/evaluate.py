@@ -238,9 +238,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     names = parse_controller_names(args.controllers)
     if args.policy is not None and "ppo" not in names:
         raise SkydockError("--policy is only used by the ppo controller, which is not in --controllers")
-    if args.episodes < 1:
-        raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
     cfg = load_config(args.config, args.overrides)
+    episodes = cfg.evaluation.episodes if args.episodes is None else args.episodes
+    seed = cfg.evaluation.seed if args.seed is None else args.seed
+    difficulty = cfg.evaluation.difficulty if args.difficulty is None else args.difficulty
+    if episodes < 1:
+        raise SkydockError(f"--episodes must be at least 1, got {episodes}")
     controllers = [make_controller(n, cfg, args.policy) for n in names]
     policy_path = None
     if "ppo" in names:
@@ -251,9 +254,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         cfg,
         controllers,
         args.out,
-        episodes=args.episodes,
-        seed=args.seed,
-        difficulty=args.difficulty,
+        episodes=episodes,
+        seed=seed,
+        difficulty=difficulty,
         batch=args.batch,
         trace_episodes=args.traces,
         force=args.force,
@@ -286,16 +289,19 @@ def register(sub: Any) -> None:
         help=f"comma-separated controllers to compare (default {','.join(CONTROLLER_NAMES)})",
     )
     p.add_argument(
-        "--episodes", type=int, default=DEFAULT_EPISODES, help="episodes per controller (default %(default)s)"
+        "--episodes", type=int, default=None, help="episodes per controller (default: evaluation.episodes, 2000)"
     )
     p.add_argument(
         "--seed",
         type=int,
-        default=DEFAULT_SEED,
-        help="campaign seed, drawn in the held-out seed space (default %(default)s)",
+        default=None,
+        help="campaign seed, drawn in the held-out seed space (default: evaluation.seed, 0)",
     )
     p.add_argument(
-        "--difficulty", type=float, default=1.0, help="curriculum difficulty of the episodes, 0..1 (default 1)"
+        "--difficulty",
+        type=float,
+        default=None,
+        help="curriculum difficulty of the episodes, 0..1 (default: evaluation.difficulty, 1)",
     )
     p.add_argument("--batch", type=int, default=DEFAULT_BATCH, help="episodes simulated at once (default %(default)s)")
     p.add_argument("--traces", type=int, default=6, help="episodes with per-step traces for the figure (default 6)")

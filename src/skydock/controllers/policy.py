@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,13 @@ from skydock.runio import write_bytes_atomic
 FORMAT = "skydock-mlp-policy"
 VERSION = 1
 ACTION_NAMES = ("v_rel_x_norm", "v_rel_y_norm", "v_rel_z_norm")
-_ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
+
+
+def _relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0.0)
+
+
+_ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"tanh": np.tanh, "relu": _relu}
 
 
 class MLPPolicy:
@@ -136,7 +143,9 @@ def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
             f"policy file {p} was trained on observation layout {meta.get('obs_names')}, this build uses {list(OBS_NAMES)}"
         )
     if tuple(meta.get("action_names", ())) != ACTION_NAMES:
-        raise InputFileError(f"policy file {p} has action layout {meta.get('action_names')}, expected {list(ACTION_NAMES)}")
+        raise InputFileError(
+            f"policy file {p} has action layout {meta.get('action_names')}, expected {list(ACTION_NAMES)}"
+        )
     n_layers = int(meta.get("layers", 0))
     try:
         weights = [(data[f"W{i}"], data[f"b{i}"]) for i in range(n_layers)]

@@ -166,6 +166,7 @@ class TerminalRecoverySim:
         self._stats = {k: np.zeros(n) for k in EPISODE_FIELDS}
         self._run_sv0 = np.zeros(n)
         self._run_boundary = np.zeros(n)
+        self._err_avg = np.zeros(n)
         self._was_authorized = np.zeros(n, dtype=bool)
         gust = c.disturbances.gust
         self.gust_C = OUProcess(n, 3, gust.correlation_time_s, self.dt, F)
@@ -276,6 +277,7 @@ class TerminalRecoverySim:
         self._was_authorized[idx] = False
         self._run_sv0[idx] = 0.0
         self._run_boundary[idx] = 0.0
+        self._err_avg[idx] = 0.0
         for arr in self._stats.values():
             arr[idx] = 0.0
         e = self.p_M[idx] - self.p_C[idx]
@@ -494,16 +496,26 @@ class TerminalRecoverySim:
         inside = r < 0.5
         self._run_sv0 = np.where(inside & ~seen, self._run_sv0 + dt, 0.0)
         np.maximum(st["sv0_run_inside_max_s"], self._run_sv0, out=st["sv0_run_inside_max_s"])
-        st["tau_exceeded_inside"] = np.maximum(st["tau_exceeded_inside"], inside & (tau_v >= g.tau_max_s))
-        np.maximum(st["max_vxy_over_deck_m_s"], np.where(on_deck, vxy, 0.0), out=st["max_vxy_over_deck_m_s"])
+        # the marker, once acquired, went stale again inside the terminal region
+        relost = inside & self.estimator.ever_seen & (tau_v >= g.tau_max_s)
+        st["tau_exceeded_inside"] = np.maximum(st["tau_exceeded_inside"], relost)
+        # lateral speed while over the deck and below the gate height ("arrives over the deck")
+        near = on_deck & (-e[:, 2] < g.gate_height_m)
+        np.maximum(st["max_vxy_over_deck_m_s"], np.where(near, vxy, 0.0), out=st["max_vxy_over_deck_m_s"])
         tilt_deg = np.degrees(np.abs(self.tilt).max(axis=1))
         np.maximum(st["tilt_max_deg"], tilt_deg, out=st["tilt_max_deg"])
         st["tilt_fail_s"] += dt * (tilt_deg >= g.tilt_max_deg)
         near_gate = (r > 0.6 * g.r_gate_m) & (r < 1.4 * g.r_gate_m) & (vxy < 0.1) & (tau_v < g.tau_max_s)
         self._run_boundary = np.where(near_gate, self._run_boundary + dt, 0.0)
         np.maximum(st["boundary_hold_max_s"], self._run_boundary, out=st["boundary_hold_max_s"])
-        err = np.sqrt(((e_hat[:, :2] - e[:, :2]) ** 2).sum(axis=1))
-        np.maximum(st["estimate_error_max_m"], err, out=st["estimate_error_max_m"])
+        # estimate error in the terminal region with a fresh marker: a sustained offset there is
+        # the relative-state bias the policy cannot see (class 3), not the RTK-only approach
+        err = np.sqrt((e_hat[:, 0] - e[:, 0]) ** 2 + (e_hat[:, 1] - e[:, 1]) ** 2)
+        # (sustained: the 1 s moving average, so the transient after acquisition does not count)
+        fresh_inside = inside & (tau_v < g.tau_max_s)
+        a = dt / 1.0
+        self._err_avg = np.where(fresh_inside, (1.0 - a) * self._err_avg + a * err, 0.0)
+        np.maximum(st["estimate_error_max_m"], self._err_avg, out=st["estimate_error_max_m"])
         st["gate_open_s"] += dt * (authorized & running)
 
     # ------------------------------------------------------------------ helpers

@@ -1,0 +1,162 @@
+"""``skydock reproduce``: the main job, on built-in defaults.
+
+1. train the recovery policy (warm start + PPO) into ``OUT/train/`` (or take ``--policy``);
+2. tune the PD baseline's gains on tuning seeds into ``OUT/tune_pd/`` (or take ``--pd-gains``);
+3. evaluate PPO, the tuned PD and the teacher on the same held-out episodes;
+4. write ``OUT/metrics.json``, ``OUT/episodes.csv``, the figures (training reward and
+   checkpoint success, held-out comparison, failure classes, traces) and
+   ``OUT/report.md`` with the comparison against the paper's figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from skydock.config import SkydockConfig, to_toml
+from skydock.controllers.pd import PDController
+from skydock.controllers.policy import load_policy
+from skydock.controllers.teacher import TeacherController
+from skydock.errors import InputFileError
+from skydock.runio import write_json_atomic, write_text_atomic
+
+
+def _training_section(train_metrics: dict[str, Any] | None, rows: list[dict[str, Any]] | None) -> str:
+    if train_metrics is None:
+        return "Training was skipped: the policy was given with `--policy`."
+    m = train_metrics
+    ws = m.get("warm_start", {})
+    lines = [
+        f"- warm start: {ws.get('actor_updates')} behaviour-cloning updates from the teacher over "
+        f"{len(ws.get('rounds', []))} DAgger rounds ({ws.get('transitions')} labelled transitions), "
+        f"critic warm start {ws.get('value_updates')} updates",
+        f"- PPO: {m['ppo_updates']} updates, {m['ppo_transitions']} transitions; curriculum at full difficulty "
+        f"from update {m['full_difficulty_update']}",
+        f"- policy kept: {m['selected']} (update {m['selected_update']}), checkpoint success "
+        f"{100 * m['selected_checkpoint_success_rate']:.2f} % on independent episodes",
+        f"- seeds: {json.dumps(m['seeds'])}",
+        f"- wall time: {m['wall_time_s']:.1f} s",
+    ]
+    if rows:
+        lines.append("")
+        lines.append("| update | transitions | difficulty | mean step reward | checkpoint success |")
+        lines.append("|---|---|---|---|---|")
+        for r in rows:
+            rew = r.get("mean_step_reward")
+            rew_s = "" if rew is None or rew != rew else f"{rew:.3f}"
+            lines.append(
+                f"| {r['update']} | {r['transitions']} | {r['difficulty']:.2f} | {rew_s} | "
+                f"{100 * r['checkpoint_success_rate']:.2f} % |"
+            )
+    return "\n".join(lines)
+
+
+def _tuning_section(tuning: dict[str, Any] | None, ppo_episodes: int | None) -> str:
+    if tuning is None:
+        return "PD tuning was skipped: the gains were given with `--pd-gains`."
+    gains = ", ".join(f"{k} = {v:.4g}" for k, v in tuning["gains"].items())
+    budget = f"{tuning['episodes_total']} episodes ({tuning['trials']} trials x {tuning['episodes_per_trial']})"
+    same = "" if ppo_episodes is None else f"; the PPO run (warm start + PPO) saw {ppo_episodes} episodes"
+    return (
+        f"- search: Optuna TPE, {budget} at full difficulty on tuning seeds (seed space {tuning['seeds']['seed_space']}), "
+        f"same gate and sensors as the policy{same}\n"
+        f"- chosen (trial {tuning['best_trial']}): {gains}\n"
+        f"- tuning success {100 * tuning['tuning_success_rate']:.2f} %, "
+        f"wall time {tuning['wall_time_s']:.1f} s; history in `tune_pd/pd_tuning.json`"
+    )
+
+
+def reproduce(
+    cfg: SkydockConfig,
+    out: Path,
+    policy_path: Path | None = None,
+    pd_gains_path: Path | None = None,
+    episodes: int | None = None,
+    progress: bool = True,
+    command: str = "",
+) -> list[str]:
+    """Run the whole job into the prepared folder ``out``; returns summary lines."""
+    from skydock.commands.evaluate import run_evaluation
+    from skydock.evaluation.report import (
+        FIG_CHECKPOINT_SUCCESS,
+        FIG_TRAINING_REWARD,
+        plot_checkpoint_success,
+        plot_training_reward,
+    )
+    from skydock.learning.tune_pd import pd_config_from_file, tune_pd
+
+    t0 = time.perf_counter()
+    write_text_atomic(out / "config.toml", to_toml(cfg))
+    train_metrics: dict[str, Any] | None = None
+    rows: list[dict[str, Any]] | None = None
+    if policy_path is None:
+        from skydock.learning.train import train
+
+        (out / "train").mkdir(exist_ok=True)
+        res = train(cfg, out / "train", progress=progress, command=command)
+        train_metrics, rows = res.metrics, res.rows
+        policy_path = out / "train" / "policy.npz"
+        ppo = cfg.training.ppo
+        full = train_metrics["full_difficulty_update"] * ppo.n_envs * ppo.n_steps
+        plot_training_reward(rows[1:], full, out / FIG_TRAINING_REWARD)
+        plot_checkpoint_success(rows, out / FIG_CHECKPOINT_SUCCESS)
+    policy = load_policy(policy_path, name="ppo")
+    t_train = time.perf_counter() - t0
+
+    tuning: dict[str, Any] | None = None
+    if pd_gains_path is None:
+        (out / "tune_pd").mkdir(exist_ok=True)
+        tuning = tune_pd(cfg, out / "tune_pd", progress=False)
+        eval_cfg = dataclasses.replace(
+            cfg, autonomy=dataclasses.replace(cfg.autonomy, pd=type(cfg.autonomy.pd)(**tuning["gains"]))
+        )
+    else:
+        if not pd_gains_path.is_file():
+            raise InputFileError(f"PD gains file {pd_gains_path} does not exist")
+        eval_cfg = pd_config_from_file(pd_gains_path, cfg)
+    t_tune = time.perf_counter() - t0 - t_train
+
+    ppo_episodes = None
+    if train_metrics is not None:
+        ppo_episodes = int(train_metrics["train_episodes"] + train_metrics["warm_start"]["episodes"])
+    sections = [
+        ("Training (warm start + PPO)", _training_section(train_metrics, rows)),
+        ("PD baseline tuning", _tuning_section(tuning, ppo_episodes)),
+    ]
+    ev = eval_cfg.evaluation
+    metrics = run_evaluation(
+        eval_cfg,
+        {"ppo": policy, "pd": PDController(eval_cfg.autonomy), "teacher": TeacherController(eval_cfg.autonomy)},
+        out,
+        episodes=ev.episodes if episodes is None else episodes,
+        seed=ev.seed,
+        difficulty=ev.difficulty,
+        force=True,  # the folder was prepared (and checked) by the command
+        policy_path=policy_path,
+        extra_sections=sections,
+    )
+    total = time.perf_counter() - t0
+    timing = {"train_s": t_train, "tune_pd_s": t_tune, "evaluate_s": total - t_train - t_tune, "total_s": total}
+    summary = {
+        "timing": timing,
+        "command": command,
+        "policy": str(policy_path),
+        "pd_gains": dataclasses.asdict(eval_cfg.autonomy.pd),
+    }
+    write_json_atomic(out / "reproduce.json", summary)
+
+    lines = []
+    for name, m in metrics["controllers"].items():
+        lo, hi = m["success_ci95"]
+        med = m["median_planar_error_m"]
+        med_s = "n/a" if med is None else f"{100 * med:.2f} cm"
+        lines.append(
+            f"{name:8s} success {100 * m['success_rate']:6.2f} % [{100 * lo:.2f}, {100 * hi:.2f}]  median r_xy {med_s}"
+        )
+    for t in metrics.get("paper_targets", []):
+        lines.append(f"paper target {t['key']}: {t['verdict']}")
+    lines.append(f"report: {out / 'report.md'}  ({total:.1f} s)")
+    return lines
