@@ -775,7 +775,11 @@ class TrainingConfig:
         doc="Policy kept: the final one (as the paper reports), or the best checkpoint success on independent episodes (ties go to the later one).",
     )
     torch_threads: int = param(
-        1, unit="threads", lo=1, hi=256, doc="torch CPU threads; one is fastest for this small MLP on a shared 2-core machine."
+        1,
+        unit="threads",
+        lo=1,
+        hi=256,
+        doc="torch CPU threads; one is fastest for this small MLP on a shared 2-core machine.",
     )
 
 

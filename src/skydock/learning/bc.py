@@ -64,7 +64,7 @@ def warm_start(policy: Any, cfg: SkydockConfig, seed: int) -> dict[str, Any]:
     obs_parts: list[np.ndarray] = []
     label_parts: list[np.ndarray] = []
     return_parts: list[np.ndarray] = []
-    history: list[dict[str, float]] = []
+    history: list[dict[str, Any]] = []
     per_round = [bc.updates // bc.rounds + (1 if r < bc.updates % bc.rounds else 0) for r in range(bc.rounds)]
     n_each = max(1, bc.envs_per_round // len(BC_DIFFICULTIES))
     for r in range(bc.rounds):
