@@ -11,10 +11,8 @@ the key, the value and the allowed range.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
-import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -27,10 +25,16 @@ from skydock.config_base import (
     SEC_OBS,
     SEC_PPO,
     SEC_SIM,
+    _range_text,
+    _type_hints,
+    get_value,
+    iter_params,
     param,
     section,
+    validate_section,
 )
 from skydock.errors import ConfigError
+from skydock.evaluation.failure_classes import FailureClassConfig
 
 T = TypeVar("T")
 
@@ -811,6 +815,7 @@ class EvaluationConfig:
     difficulty: float = param(
         1.0, unit="1", lo=0.0, hi=1.0, paper=SEC_PPO, doc="Curriculum difficulty of the held-out episodes."
     )
+    failure_classes: FailureClassConfig = section(FailureClassConfig)
 
 
 # --------------------------------------------------------------------------- root
@@ -853,69 +858,9 @@ _CROSS_CHECKS: tuple[tuple[str, str], ...] = (
 )
 
 
-def _type_hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-def iter_params(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any], Any]]:
-    """Yield ``(dotted_key, field, value)`` for every leaf parameter of a config tree."""
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        key = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(value):
-            yield from iter_params(value, key + ".")
-        else:
-            yield key, f, value
-
-
-def get_value(cfg: Any, key: str) -> Any:
-    """Value at a dotted key."""
-    obj = cfg
-    for part in key.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
-def _range_text(meta: Mapping[str, Any]) -> str:
-    if meta.get("choices"):
-        return "one of " + ", ".join(meta["choices"])
-    lo, hi = meta.get("lo"), meta.get("hi")
-    if lo is None and hi is None:
-        return "any"
-    return f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
-
-
 def validate(cfg: SkydockConfig) -> None:
     """Check every leaf's type and range, and the min <= max pairs."""
-    hints_cache: dict[type, dict[str, Any]] = {}
-    for key, f, value in iter_params(cfg):
-        meta = f.metadata
-        owner = get_value(cfg, key.rsplit(".", 1)[0]) if "." in key else cfg
-        hints = hints_cache.setdefault(type(owner), _type_hints(type(owner)))
-        expected = hints[f.name]
-        unit = meta.get("unit", "")
-        where = f"{key} = {value!r}"
-        if expected is bool:
-            if not isinstance(value, bool):
-                raise ConfigError(f"{where} must be true or false")
-            continue
-        if expected is str:
-            if not isinstance(value, str):
-                raise ConfigError(f"{where} must be a string ({_range_text(meta)})")
-            if meta.get("choices") and value not in meta["choices"]:
-                raise ConfigError(f"{where} is not allowed; allowed: {_range_text(meta)}")
-            continue
-        if expected is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"{where} must be an integer in {_range_text(meta)} {unit}".rstrip())
-        elif expected is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"{where} must be a number in {_range_text(meta)} {unit}".rstrip())
-            if not math.isfinite(float(value)):
-                raise ConfigError(f"{where} must be finite; allowed range {_range_text(meta)} {unit}".rstrip())
-        lo, hi = meta.get("lo"), meta.get("hi")
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise ConfigError(f"{where} is out of range; allowed range {_range_text(meta)} {unit}".rstrip())
+    validate_section(cfg)
     for lo_key, hi_key in _CROSS_CHECKS:
         lo_v, hi_v = get_value(cfg, lo_key), get_value(cfg, hi_key)
         if lo_v > hi_v:

@@ -6,8 +6,14 @@ Kept apart from :mod:`skydock.config` so that sub-packages (for example
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import typing
+from collections.abc import Iterator, Mapping
 from dataclasses import field
 from typing import Any, TypeVar
+
+from skydock.errors import ConfigError
 
 T = TypeVar("T")
 
@@ -41,3 +47,71 @@ def param(
 def section(cls: type[T]) -> Any:
     """Declare a nested config section (a frozen dataclass with its own defaults)."""
     return field(default_factory=cls)
+
+
+def _type_hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def iter_params(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any], Any]]:
+    """Yield ``(dotted_key, field, value)`` for every leaf parameter of a config tree."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from iter_params(value, key + ".")
+        else:
+            yield key, f, value
+
+
+def get_value(cfg: Any, key: str) -> Any:
+    """Value at a dotted key."""
+    obj = cfg
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    if meta.get("choices"):
+        return "one of " + ", ".join(meta["choices"])
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None and hi is None:
+        return "any"
+    return f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+
+
+def check_leaf(key: str, value: Any, expected: Any, meta: Mapping[str, Any]) -> None:
+    """Raise :class:`ConfigError` naming ``key``, ``value`` and the allowed range if the value is bad."""
+    unit = meta.get("unit", "")
+    where = f"{key} = {value!r}"
+    if expected is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false")
+        return
+    if expected is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string ({_range_text(meta)})")
+        if meta.get("choices") and value not in meta["choices"]:
+            raise ConfigError(f"{where} is not allowed; allowed: {_range_text(meta)}")
+        return
+    if expected is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer in {_range_text(meta)} {unit}".rstrip())
+    elif expected is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number in {_range_text(meta)} {unit}".rstrip())
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{where} must be finite; allowed range {_range_text(meta)} {unit}".rstrip())
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f"{where} is out of range; allowed range {_range_text(meta)} {unit}".rstrip())
+
+
+def validate_section(obj: Any, prefix: str = "") -> None:
+    """Check the type and range of every leaf of a config (sub)tree; keys are named ``prefix + path``."""
+    hints_cache: dict[type, dict[str, Any]] = {}
+    for key, f, value in iter_params(obj):
+        owner = get_value(obj, key.rsplit(".", 1)[0]) if "." in key else obj
+        hints = hints_cache.setdefault(type(owner), _type_hints(type(owner)))
+        check_leaf(prefix + key, value, hints[f.name], f.metadata)

@@ -37,15 +37,13 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from skydock.config_base import SEC_FAIL, param
-from skydock.errors import ConfigError
+from skydock.config_base import SEC_FAIL, param, validate_section
 from skydock.sim.outcomes import Outcome
 
 CLASS1 = "class1_late_marker"
@@ -176,19 +174,7 @@ class FailureClassConfig:
     )
 
     def __post_init__(self) -> None:
-        hints = typing.get_type_hints(type(self))
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            where = f"evaluation.failure_classes.{f.name} = {value!r}"
-            if hints[f.name] is str:
-                if value not in (f.metadata.get("choices") or (value,)):
-                    raise ConfigError(f"{where} is not allowed; allowed: one of {', '.join(f.metadata['choices'])}")
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                raise ConfigError(f"{where} must be a finite number")
-            lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-            if (lo is not None and value < lo) or (hi is not None and value > hi):
-                raise ConfigError(f"{where} is out of range; allowed range [{lo}, {hi}] {f.metadata.get('unit', '')}")
+        validate_section(self, "evaluation.failure_classes.")
 
     def class_order(self) -> tuple[str, ...]:
         return tuple(_CLASS_BY_DIGIT[d] for d in self.precedence.split(","))

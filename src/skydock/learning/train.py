@@ -29,6 +29,7 @@ from skydock import __version__
 from skydock.config import SkydockConfig, to_toml
 from skydock.controllers.policy import MLPPolicy
 from skydock.envs.sb3 import SB3TerminalVecEnv
+from skydock.evaluation.metrics import wilson_interval
 from skydock.learning.bc import warm_start
 from skydock.learning.curriculum import difficulty_at, full_difficulty_update
 from skydock.learning.export import export_actor
@@ -58,17 +59,6 @@ CSV_FIELDS = (
     "checkpoint_median_planar_error_m",
     "elapsed_s",
 )
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion."""
-    if n <= 0:
-        return (float("nan"), float("nan"))
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def config_digest(cfg: SkydockConfig) -> str:
@@ -106,7 +96,7 @@ class _UpdateLogger(BaseCallback):
     def _on_rollout_start(self) -> None:
         t = self.trainer
         if self.update > 0:  # the policy has now been trained `update` times
-            t.finish_update(self.update, self.model)
+            t.finish_update(self.update, self.model)  # type: ignore[arg-type]
         t.venv.sim.set_difficulty(difficulty_at(self.update, t.total_updates, t.cfg.curriculum))
         self.update += 1
 
@@ -114,7 +104,7 @@ class _UpdateLogger(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        buf = self.model.rollout_buffer
+        buf = self.model.rollout_buffer  # type: ignore[attr-defined]
         self.trainer.pending = {
             "mean_step_reward": float(np.mean(buf.rewards)),
             "difficulty": self.trainer.venv.sim.difficulty,
