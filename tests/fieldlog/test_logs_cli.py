@@ -29,7 +29,9 @@ def one_error_line(err: str) -> str:
     return lines[0]
 
 
-def test_analyze_pair_writes_outputs(tmp_path: Path, small_pair: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+def test_analyze_pair_writes_outputs(
+    tmp_path: Path, small_pair: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     rc, stdout, err = run(capsys, "logs", "analyze", str(small_pair[0]), str(small_pair[1]), "--out", str(out))
     assert rc == 0 and err == ""
@@ -41,9 +43,10 @@ def test_analyze_pair_writes_outputs(tmp_path: Path, small_pair: tuple[Path, Pat
     assert data["status"] == "ok" and data["mode"] == "pair"
     assert [e["label"] for e in data["events"]] == ["A", "B", "C", "D"]
     assert data["metrics"]["independent_flight_s"] == pytest.approx(80.0, abs=0.5)
-    assert "| Independent flight | 79.9 s |" in (out / "report.md").read_text() or "Independent flight" in (
-        out / "report.md"
-    ).read_text()
+    assert (
+        "| Independent flight | 79.9 s |" in (out / "report.md").read_text()
+        or "Independent flight" in (out / "report.md").read_text()
+    )
     assert "[fieldlog.events]" in (out / "config.toml").read_text()
     # an existing run folder is not overwritten without --force
     rc, _, err = run(capsys, "logs", "analyze", str(small_pair[0]), "--out", str(out))
@@ -53,7 +56,9 @@ def test_analyze_pair_writes_outputs(tmp_path: Path, small_pair: tuple[Path, Pat
     assert json.loads((out / "metrics.json").read_text())["mode"] == "single"
 
 
-def test_config_overrides_and_labels(tmp_path: Path, small_pair: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+def test_config_overrides_and_labels(
+    tmp_path: Path, small_pair: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     toml = tmp_path / "cfg.toml"
     toml.write_text("[fieldlog.events]\nstep_window_s = 3.0\n")
@@ -68,10 +73,19 @@ def test_config_overrides_and_labels(tmp_path: Path, small_pair: tuple[Path, Pat
     # the written config reads back to the same section
     cfg, _ = resolve_config(str(out / "config.toml"), [])
     assert cfg.events.step_window_s == 3.0 and cfg.events.labels == "MNOP"
-    rc, _, err = run(capsys, "logs", "analyze", str(small_pair[0]), "--out", str(tmp_path / "x"), "--set", "fieldlog.events.nope=1")
+    rc, _, err = run(
+        capsys, "logs", "analyze", str(small_pair[0]), "--out", str(tmp_path / "x"), "--set", "fieldlog.events.nope=1"
+    )
     assert rc == 2 and "fieldlog.events.nope" in one_error_line(err)
     rc, _, err = run(
-        capsys, "logs", "analyze", str(small_pair[0]), "--out", str(tmp_path / "y"), "--set", "fieldlog.gnss.min_fix_type=12"
+        capsys,
+        "logs",
+        "analyze",
+        str(small_pair[0]),
+        "--out",
+        str(tmp_path / "y"),
+        "--set",
+        "fieldlog.gnss.min_fix_type=12",
     )
     assert rc == 2 and "out of range" in one_error_line(err)
     with pytest.raises(ConfigError):
@@ -169,7 +183,9 @@ def test_summarize_conditions(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert "| Successful missions | 2/2 (100%) |" in (tmp_path / "s2" / "summary.md").read_text()
 
 
-def test_translating_pair_report_layout(tmp_path: Path, translating_pair: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+def test_translating_pair_report_layout(
+    tmp_path: Path, translating_pair: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     rc, _, _ = run(capsys, "logs", "analyze", *map(str, translating_pair), "--out", str(out), "--no-figures")
     assert rc == 0

@@ -13,6 +13,7 @@ from skydock.fieldlog.config import FieldLogConfig, GnssConfig
 from skydock.fieldlog.reader import GpsTrack, check_structure, read_log, robust_span
 from skydock.fieldlog.sync import fit_utc_clock, interp_gapped, rolling_median
 from skydock.fieldlog.ulog_writer import ULogWriter
+
 from ._common import REAL_FLIGHT, REAL_SITL
 
 CFG = FieldLogConfig()
@@ -146,7 +147,11 @@ def test_structure_check_and_unreadable_files(tmp_path: Path, small_pair: tuple[
     assert status == "corrupt" and str(pos) in detail
     (tmp_path / "text.ulg").write_text("not a log\n")
     (tmp_path / "empty.ulg").write_bytes(b"")
-    for name, msg in (("text.ulg", "not a ULog file"), ("empty.ulg", "only 0 bytes"), ("missing.ulg", "cannot be read")):
+    for name, msg in (
+        ("text.ulg", "not a ULog file"),
+        ("empty.ulg", "only 0 bytes"),
+        ("missing.ulg", "cannot be read"),
+    ):
         with pytest.raises(InputFileError, match=msg):
             read_log(tmp_path / name, "carrier", CFG)
     with pytest.raises(InputFileError, match="folder"):

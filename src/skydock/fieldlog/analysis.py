@@ -22,7 +22,7 @@ import numpy as np
 from skydock.errors import InputFileError
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.events import EventResult, detect_events
-from skydock.fieldlog.metrics import UNITS, Metrics, compute_metrics
+from skydock.fieldlog.metrics import OUTCOMES, UNITS, Metrics, compute_metrics
 from skydock.fieldlog.reader import Problem, VehicleLog, read_log
 from skydock.fieldlog.sync import UtcClock, fit_utc_clock, height_track, make_reference, valid_fixes
 from skydock.fieldlog.tracks import RelativeGrid, Track, build_track, relative_grid
@@ -171,13 +171,19 @@ def _analyze(carrier_path: str | Path, child_path: str | Path | None, cfg: Field
         else f"t = 0 at the {base.role} log's first sample (boot clock; no UTC)"
     )
 
+    heights = {
+        log.role: height_track(log, cfg, cfg.height.child_deck_height_m if log.role == "child" else 0.0)
+        for log in (c_log, ch_log)
+        if log is not None
+    }
+
     def reference_for(log: VehicleLog) -> Any:
         if log.gps is None:
             return None
         ok = valid_fixes(log.gps, cfg)
         if not ok.any():
             return None
-        h = height_track(log, cfg)
+        h = heights.get(log.role)
         return make_reference(log.gps, ok, h.takeoff_s if h else None, cfg.gnss.ned_reference)
 
     ref = reference_for(base)
@@ -204,15 +210,19 @@ def _analyze(carrier_path: str | Path, child_path: str | Path | None, cfg: Field
 
     # tracks
     if c_log is not None:
-        res.carrier = build_track(c_log, cfg, clocks.get("carrier"), utc0, ref)
+        res.carrier = build_track(c_log, cfg, clocks.get("carrier"), utc0, ref, height=heights.get("carrier"))
     if ch_log is not None:
         if synced:
-            res.child = build_track(ch_log, cfg, clocks.get("child"), utc0, ref, cfg.height.child_deck_height_m)
+            res.child = build_track(
+                ch_log, cfg, clocks.get("child"), utc0, ref, cfg.height.child_deck_height_m, heights.get("child")
+            )
         else:  # on its own axis and frame: single-vehicle parts only
             own_clock = clocks.get("child")
             own_utc0 = float(own_clock.to_utc_s(ch_log.start_s)) if own_clock else None
             own_ref = ref if c_log is None else reference_for(ch_log)
-            res.child = build_track(ch_log, cfg, own_clock, own_utc0, own_ref, cfg.height.child_deck_height_m)
+            res.child = build_track(
+                ch_log, cfg, own_clock, own_utc0, own_ref, cfg.height.child_deck_height_m, heights.get("child")
+            )
     for tr in (res.carrier, res.child):
         if tr is None:
             continue
@@ -245,7 +255,7 @@ def _analyze(carrier_path: str | Path, child_path: str | Path | None, cfg: Field
     elif res.child is not None:
         res.metrics = Metrics()
         res.metrics.set("child_max_agl_m", float(np.nanmax(res.child.agl_m)) if res.child.agl_t.size else None)
-        for key in UNITS:
+        for key in (*UNITS, *OUTCOMES, "events_confirmed_by_child"):
             if key not in res.metrics.values:
                 res.metrics.set(key, None, "carrier log unreadable")
     return res

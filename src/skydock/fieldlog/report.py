@@ -73,10 +73,10 @@ def trial_report(res: Analysis) -> str:
     disp = m.get("carrier_displacement_m")
     mode = recovery_mode([disp] if disp is not None else [], cfg.summary.translating_displacement_m)
     rows: list[list[str]] = [["Recovery mode", mode]]
-    ok = bool(m.get("mission_success"))
-    rows.append(["Successful missions", _pct(int(ok), 1) if res.metrics else DASH])
+    ok = m.get("mission_success")
+    rows.append(["Successful missions", _pct(int(ok), 1) if ok is not None else DASH])
     for title_, key in COUNT_ROWS:
-        rows.append([title_, f"{int(bool(m.get(key)))}/1" if res.metrics else DASH])
+        rows.append([title_, f"{int(bool(m[key]))}/1" if m.get(key) is not None else DASH])
     for title_, key, unit, fmt in ROWS:
         rows.append([title_, _fmt(m.get(key), unit, fmt)])
     lines += _table(["Metric", "This trial"], rows)

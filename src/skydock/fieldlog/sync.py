@@ -150,12 +150,21 @@ def fill_short_gaps(x: np.ndarray, max_gap: int) -> np.ndarray:
 
 
 def rolling_median(x: np.ndarray, w: int) -> np.ndarray:
-    """Centred rolling nan-median over ``w`` samples (``w <= 1``: unchanged)."""
+    """Centred rolling median over ``w`` samples (edges replicate the end values; NaN ignored).
+
+    ``w <= 1`` returns a copy. Without NaN the fast ``np.median`` path is used.
+    """
     if w <= 1 or x.size == 0:
         return x.copy()
     pad = w // 2
-    xp = np.pad(x, (pad, w - 1 - pad), constant_values=np.nan)
+    has_nan = bool(np.isnan(x).any())
+    if has_nan:
+        xp = np.pad(x, (pad, w - 1 - pad), mode="constant", constant_values=np.nan)
+    else:
+        xp = np.pad(x, (pad, w - 1 - pad), mode="edge")
     win = np.lib.stride_tricks.sliding_window_view(xp, w)
+    if not has_nan:
+        return np.asarray(np.median(win, axis=1))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.asarray(np.nanmedian(win, axis=1))

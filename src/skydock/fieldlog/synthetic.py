@@ -443,9 +443,7 @@ def _write_vehicle(
     extra = np.stack([at(truth.mag_extra[:, i], tau) for i in range(3)], axis=1)
     b = b + extra + rng.normal(0.0, tr.mag_sigma_ga, b.shape)
     if mag_topic == "vehicle_magnetometer":
-        put(
-            "vehicle_magnetometer", {"timestamp": ts, "timestamp_sample": ts, "device_id": 1, "magnetometer_ga": b}
-        )
+        put("vehicle_magnetometer", {"timestamp": ts, "timestamp_sample": ts, "device_id": 1, "magnetometer_ga": b})
     else:
         put(
             "sensor_mag",

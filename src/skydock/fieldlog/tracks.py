@@ -90,6 +90,7 @@ def build_track(
     utc0_s: float | None,
     ref: NedReference | None,
     deck_height_m: float = 0.0,
+    height: HeightTrack | None = None,
 ) -> Track:
     """Put one vehicle's signals on the common axis; GNSS N/E about ``ref`` when given."""
     conv = boot_to_common(clock, utc0_s, log.start_s)
@@ -106,7 +107,7 @@ def build_track(
         if k.any():
             tr.pos_t, tr.pos_n_m, tr.pos_e_m = conv(log.local.t_s[k]), log.local.x_m[k], log.local.y_m[k]
             tr.pos_frame = "estimator local NED (this vehicle's own origin; not comparable across vehicles)"
-    tr.height = height_track(log, cfg, deck_height_m)
+    tr.height = height if height is not None else height_track(log, cfg, deck_height_m)
     if tr.height is not None:
         tr.agl_t, tr.agl_m = conv(tr.height.t_s), tr.height.agl_m
         tr.takeoff_t = float(conv(tr.height.takeoff_s)) if tr.height.takeoff_s is not None else None
