@@ -125,3 +125,22 @@ def test_write_is_atomic_and_readable(tmp_path: Path) -> None:
     p = w.write(tmp_path / "sub" / "log.ulg")
     assert p.exists() and not list(p.parent.glob(".*.tmp"))
     assert ULog(str(p)).get_dataset("vehicle_magnetometer").data["magnetometer_ga[2]"].tolist() == [1.0] * 3
+
+
+def test_docs_list_every_fieldlog_parameter() -> None:
+    """docs/fieldlog.md documents every ``fieldlog.*`` key with its default."""
+    import dataclasses
+
+    from skydock.fieldlog.config import FieldLogConfig
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "fieldlog.md").read_text(encoding="utf-8")
+
+    def keys(obj: object, prefix: str) -> list[str]:
+        out: list[str] = []
+        for f in dataclasses.fields(obj):  # type: ignore[arg-type]
+            v = getattr(obj, f.name)
+            out += keys(v, f"{prefix}{f.name}.") if dataclasses.is_dataclass(v) else [f"{prefix}{f.name}"]
+        return out
+
+    missing = [k for k in keys(FieldLogConfig(), "fieldlog.") if f"`{k}`" not in doc]
+    assert not missing, missing
