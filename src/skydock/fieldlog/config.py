@@ -10,13 +10,12 @@ choices, min <= max pairs), so it is checked both standalone and inside the root
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 import typing
 from dataclasses import dataclass
 from typing import Any
 
-from skydock.config_base import SEC_OUTDOOR, param, section
+from skydock.config_base import SEC_OUTDOOR, check_leaf, param, section
 from skydock.errors import ConfigError
 
 SIGNALS = ("gps", "utc", "thrust", "magnetometer", "local_position", "attitude", "distance_sensor")
@@ -339,38 +338,15 @@ class FieldLogConfig(_Validated):
 _PAIRS = (("thrust.pwm_min_us", "thrust.pwm_max_us"),)
 
 
-def _check_leaf(where: str, expected: Any, value: Any, meta: typing.Mapping[str, Any]) -> None:
-    unit = meta.get("unit", "")
-    lo, hi, choices = meta.get("lo"), meta.get("hi"), meta.get("choices")
-    if expected is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} must be true or false")
-        return
-    if expected is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where} must be a string")
-        if choices and value not in choices:
-            raise ConfigError(f"{where} is not allowed; allowed: one of {', '.join(choices)}")
-        return
-    if expected is int and (isinstance(value, bool) or not isinstance(value, int)):
-        raise ConfigError(f"{where} must be an integer in [{lo}, {hi}] {unit}".rstrip())
-    if expected is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where} must be a number in [{lo}, {hi}] {unit}".rstrip())
-        if not math.isfinite(float(value)):
-            raise ConfigError(f"{where} must be finite")
-    if (lo is not None and value < lo) or (hi is not None and value > hi):
-        raise ConfigError(f"{where} is out of range; allowed range [{lo}, {hi}] {unit}".rstrip())
-
-
 def validate_section(obj: Any, prefix: str) -> None:
-    """Check the leaves of this section (types, ranges, choices) and its own cross-field rules."""
+    """Check the direct leaves of this section with the project's leaf validator (type, range,
+    choices) and, for the root section, its cross-field rules."""
     hints = typing.get_type_hints(type(obj))
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
         if dataclasses.is_dataclass(value):
             continue  # nested sections validated their own leaves on construction
-        _check_leaf(f"{prefix}.{f.name} = {value!r}", hints[f.name], value, f.metadata)
+        check_leaf(f"{prefix}.{f.name}", value, hints[f.name], f.metadata)
     if isinstance(obj, FieldLogConfig):
         for lo_key, hi_key in _PAIRS:
             a, b = obj, obj
