@@ -35,6 +35,7 @@ from skydock.config_base import (
 )
 from skydock.errors import ConfigError
 from skydock.evaluation.failure_classes import FailureClassConfig
+from skydock.fieldlog.config import FieldLogConfig
 
 T = TypeVar("T")
 
@@ -840,6 +841,7 @@ class SkydockConfig:
     training: TrainingConfig = section(TrainingConfig)
     tuning: TuningConfig = section(TuningConfig)
     evaluation: EvaluationConfig = section(EvaluationConfig)
+    fieldlog: FieldLogConfig = section(FieldLogConfig)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -1,103 +1,27 @@
 """``skydock logs analyze`` and ``skydock logs summarize``.
 
 Config: the ``fieldlog`` section of the root config (``--config FILE`` with a ``[fieldlog]``
-table, ``--set fieldlog.events.thrust_step_min_rel=0.04``). Until the root config carries a
-``fieldlog`` section, the section is built here from the same sources and the rest of the
-file/overrides is still validated by :func:`skydock.config.load_config`.
+table, ``--set fieldlog.events.thrust_step_min_rel=0.04``).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import tomllib
 from pathlib import Path
 from typing import Any
 
-from skydock.errors import ConfigError, SkydockError
+from skydock.errors import SkydockError
 from skydock.fieldlog.config import FieldLogConfig
 
 SECTION = "fieldlog"
 
 
-@dataclasses.dataclass(frozen=True)
-class _FieldLogOnly:
-    fieldlog: FieldLogConfig = dataclasses.field(default_factory=FieldLogConfig)
-
-
-def _root_has_section() -> bool:
-    from skydock import config as root
-
-    return SECTION in {f.name for f in dataclasses.fields(root.SkydockConfig)}
-
-
 def resolve_config(config_path: str | None, overrides: list[str]) -> tuple[FieldLogConfig, str]:
-    """The ``FieldLogConfig`` and the resolved config as TOML (root config plus this section)."""
+    """The ``fieldlog`` section of the resolved root config, and the whole config as TOML."""
     from skydock import config as root
 
-    if _root_has_section():
-        cfg = root.load_config(config_path, overrides)
-        return getattr(cfg, SECTION), root.to_toml(cfg)
-    # standalone: split off the fieldlog keys, validate the rest with the root loader
-    file_data: dict[str, Any] = {}
-    if config_path is not None:
-        p = Path(config_path)
-        try:
-            file_data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
-    mine_file = file_data.pop(SECTION, {})
-    mine_over = [o for o in overrides if o.strip().startswith(SECTION + ".")]
-    rest_over = [o for o in overrides if o not in mine_over]
-    nested = root.parse_overrides(mine_over).get(SECTION, {})
-    if not isinstance(mine_file, dict):
-        raise ConfigError(f"{SECTION} must be a table in the config file")
-    section_cfg = _build_section(FieldLogConfig, _merge(mine_file, nested), SECTION + ".")
-    # the other sections of the file and overrides: validated by the root config
-    rest = _merge(file_data, root.parse_overrides(rest_over))
-    root_cfg = root.with_overrides(root.SkydockConfig(), _flatten(rest)) if rest else root.SkydockConfig()
-    text = root.to_toml(root_cfg).rstrip() + "\n\n" + root.to_toml(_FieldLogOnly(section_cfg))
-    return section_cfg, text
-
-
-def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def _build_section(cls: type, data: Any, prefix: str) -> Any:
-    """Build a (nested) config dataclass from a mapping, naming unknown keys."""
-    import typing
-
-    if not isinstance(data, dict):
-        raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for k, v in data.items():
-        if k not in names:
-            raise ConfigError(f"unknown config key {prefix}{k}; allowed keys here: {', '.join(sorted(names))}")
-        sub = hints[k]
-        if dataclasses.is_dataclass(sub):
-            kwargs[k] = _build_section(sub, v, f"{prefix}{k}.")  # type: ignore[arg-type]
-        else:
-            kwargs[k] = float(v) if sub is float and isinstance(v, int) and not isinstance(v, bool) else v
-    return cls(**kwargs)
-
-
-def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in data.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
+    cfg = root.load_config(config_path, overrides)
+    return cfg.fieldlog, root.to_toml(cfg)
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
