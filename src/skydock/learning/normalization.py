@@ -25,6 +25,8 @@ class FixedNormalizer(BaseFeaturesExtractor):
 
     def __init__(self, observation_space: gymnasium.spaces.Box, mean: list[float], std: list[float]) -> None:
         super().__init__(observation_space, features_dim=int(np.prod(observation_space.shape)))
+        self.mean: torch.Tensor
+        self.std: torch.Tensor
         self.register_buffer("mean", torch.as_tensor(np.asarray(mean, dtype=np.float32)))
         self.register_buffer("std", torch.as_tensor(np.asarray(std, dtype=np.float32)))
 
@@ -45,5 +47,5 @@ def observation_statistics(
 def normalizer_of(policy: Any) -> tuple[np.ndarray, np.ndarray] | None:
     ext = getattr(policy, "features_extractor", None)
     if isinstance(ext, FixedNormalizer):
-        return ext.mean.cpu().numpy(), ext.std.cpu().numpy()
+        return ext.mean.detach().cpu().numpy(), ext.std.detach().cpu().numpy()
     return None
