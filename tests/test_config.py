@@ -22,6 +22,7 @@ from skydock.config import (
     with_overrides,
 )
 from skydock.errors import ConfigError, SkydockError
+from skydock.fieldlog.config import _PAIRS as FIELDLOG_PAIRS
 
 PAPER_DEFAULTS: dict[str, Any] = {
     # timing: 4 ms physics, 50 ms control
@@ -158,6 +159,10 @@ def random_valid_overrides(seed: int) -> dict[str, Any]:
     for lo_key, hi_key in _CROSS_CHECKS:
         a, b = sorted((out[lo_key], out[hi_key]))
         out[lo_key], out[hi_key] = a, b
+    for lo_key, hi_key in FIELDLOG_PAIRS:  # strict: lo < hi
+        lo_k, hi_k = f"fieldlog.{lo_key}", f"fieldlog.{hi_key}"
+        a, b = sorted((out[lo_k], out[hi_k]))
+        out[lo_k], out[hi_k] = a, (b if b > a else a + 1.0)
     return out
 
 
