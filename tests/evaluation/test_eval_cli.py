@@ -75,7 +75,6 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
     [
         (["--controllers", "pd,mpc"], "unknown controller 'mpc'"),
         (["--controllers", ","], "--controllers is empty"),
-        (["--world", "rigid"], "not available yet"),
         (["--episodes", "0", "--controllers", "pd"], "--episodes"),
         (["--set", "episode.time_limit_s=-1", "--controllers", "pd"], "episode.time_limit_s"),
     ],

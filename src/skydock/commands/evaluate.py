@@ -56,9 +56,9 @@ from skydock.rng import SEED_SPACE_EVAL, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
 from skydock.runio import prepare_run_dir, write_json_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
 from skydock.sim.terminal import EPISODE_FIELDS
+from skydock.sim.worlds import WORLDS
 
 METRICS_SCHEMA = "skydock-evaluation/1"
-WORLDS = ("terminal", "rigid")
 _SPACE_NAMES = {SEED_SPACE_TRAIN: "train", SEED_SPACE_TUNE: "tune", SEED_SPACE_EVAL: "eval"}
 _OUTCOME_LABELS = {int(o): o.label for o in Outcome}
 
@@ -186,11 +186,8 @@ def run_evaluation(
     figures: bool = True,
 ) -> dict[str, Any]:
     """Evaluate in the held-out seed space and write the run folder; returns the metrics dict."""
-    if world != "terminal":
-        raise SkydockError(
-            f"world {world!r} is not available yet: the rigid-body (MuJoCo) world comes with a later issue; "
-            "use --world terminal"
-        )
+    if world not in WORLDS:
+        raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
     if batch < 1:
@@ -209,6 +206,7 @@ def run_evaluation(
         difficulty=difficulty,
         batch=batch,
         trace_episodes=trace_episodes,
+        world=world,
     )
     fc = failure_class_config(cfg)
     labels = {name: label_failures(t, fc) for name, t in tables.items()}
@@ -230,11 +228,6 @@ def run_evaluation(
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    if args.world != "terminal":
-        raise SkydockError(
-            f"world {args.world!r} is not available yet: the rigid-body (MuJoCo) world comes with a later issue; "
-            "use --world terminal"
-        )
     names = parse_controller_names(args.controllers)
     if args.policy is not None and "ppo" not in names:
         raise SkydockError("--policy is only used by the ppo controller, which is not in --controllers")
@@ -305,7 +298,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--batch", type=int, default=DEFAULT_BATCH, help="episodes simulated at once (default %(default)s)")
     p.add_argument("--traces", type=int, default=6, help="episodes with per-step traces for the figure (default 6)")
-    p.add_argument("--world", choices=WORLDS, default="terminal", help="simulation world (only terminal for now)")
+    p.add_argument(
+        "--world",
+        choices=WORLDS,
+        default="terminal",
+        help="simulation world: the batched terminal simulator or the MuJoCo rigid-body transfer model",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
     p.set_defaults(func=_evaluate)

@@ -40,6 +40,7 @@ from skydock.controllers.base import Controller
 from skydock.rng import SEED_SPACE_EVAL
 from skydock.sim.outcomes import Outcome
 from skydock.sim.terminal import EPISODE_FIELDS, TerminalRecoverySim
+from skydock.sim.worlds import make_world
 
 DEFAULT_EPISODES = 2000
 DEFAULT_SEED = 0  # seeds are drawn in SEED_SPACE_EVAL, disjoint from training and tuning
@@ -174,6 +175,7 @@ def evaluate_controllers(
     difficulty: float = 1.0,
     batch: int = DEFAULT_BATCH,
     trace_episodes: int = 0,
+    world: str = "terminal",
 ) -> dict[str, EpisodeTable]:
     """Run every controller on the same ``episodes`` episodes; one table per controller name."""
     cfg = cfg if cfg is not None else SkydockConfig()
@@ -191,9 +193,7 @@ def evaluate_controllers(
             for b, (rows, s) in enumerate(zip(sizes, seeds)):
                 sim = sims.get(rows)
                 if sim is None:
-                    sim = sims[rows] = TerminalRecoverySim(
-                        rows, cfg, seed=s, seed_space=seed_space, difficulty=difficulty, auto_reset=False
-                    )
+                    sim = sims[rows] = make_world(world, rows, cfg, s, seed_space, difficulty, auto_reset=False)
                 cols, tr = _run_batch(sim, s, controller, n_trace if b == 0 else 0)
                 cols["batch"] = np.full(rows, b, dtype=np.int64)
                 cols["row"] = np.arange(rows, dtype=np.int64)

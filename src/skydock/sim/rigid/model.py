@@ -1,0 +1,151 @@
+"""MJCF of the carrier/child pairs, generated from the config (MuJoCo's own XML).
+
+One ``MjModel`` holds ``n_envs`` independent carrier/child pairs, laid out on a grid far
+enough apart that they never touch, so one ``mj_step`` advances every environment (the
+batched path; MuJoCo's broad phase skips the distant pairs). Per pair:
+
+* ``carrier{i}``: free body, the hexarotor's mass and inertia; visual hub, arms and
+  rotor discs; the recovery deck, a ``deck_diameter_m`` cylinder above the rotor plane
+  (the only carrier geom that collides); the fiducial marker, a visual plate on the deck;
+  an upward range-sensor site at the deck centre.
+* ``child{i}``: free body, the quadrotor's mass and inertia; visual hub, arms, rotors;
+  four landing-leg feet (spheres, the only child geoms that collide, and only with the
+  deck); a downward camera and a downward range-sensor site.
+* ``capture{i}``: a weld equality between the two bodies, inactive until capture.
+
+Collision filter: deck ``contype=1, conaffinity=0``; feet ``contype=0, conaffinity=1``,
+so feet touch decks and nothing else touches anything. Rotor thrust, drag, wake and gusts
+are applied as external wrenches by the world (``xfrc_applied``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from skydock.sim.rigid.world_config import RigidWorldConfig
+
+if TYPE_CHECKING:
+    from skydock.sim.rigid.vehicles import VehicleParams
+
+
+def _f(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _vec(v: np.ndarray | tuple[float, ...]) -> str:
+    return " ".join(_f(float(a)) for a in v)
+
+
+def _inertial(p: VehicleParams) -> str:
+    J = p.inertia_B_kg_m2
+    full = (J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2])
+    return f'<inertial pos="0 0 0" mass="{_f(p.mass_kg)}" fullinertia="{_vec(full)}"/>'
+
+
+def _vehicle_visuals(p: VehicleParams, rgba: str) -> str:
+    hx, hy, hz = (0.5 * np.asarray(p.body_size_m)).tolist()
+    cx, cy, cz = np.asarray(p.body_center_B_m).tolist()
+    out = [
+        f'<geom type="box" pos="{_vec((cx, cy, cz))}" size="{_vec((hx, hy, hz))}" rgba="{rgba}" '
+        f'contype="0" conaffinity="0" mass="0" group="1"/>'
+    ]
+    radius = 0.5 * p.prop_diameter_m
+    for x, y, z in np.asarray(p.rotor_pos_B_m):
+        out.append(
+            f'<geom type="capsule" fromto="0 0 0 {_f(x)} {_f(y)} {_f(z)}" size="{_f(0.02 if radius > 0.2 else 0.01)}" '
+            f'rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0" mass="0" group="1"/>'
+        )
+        out.append(
+            f'<geom type="cylinder" pos="{_f(x)} {_f(y)} {_f(z + 0.01)}" size="{_f(radius)} 0.003" '
+            f'rgba="0.6 0.6 0.6 0.35" contype="0" conaffinity="0" mass="0" group="2"/>'
+        )
+    return "\n        ".join(out)
+
+
+def _pair_xml(
+    i: int, origin: tuple[float, float, float], carrier: VehicleParams, child: VehicleParams, g: RigidWorldConfig
+) -> str:
+    x0, y0, z0 = origin
+    deck_top = carrier.deck_height_m
+    deck_r = 0.5 * carrier.deck_diameter_m
+    child_z = z0 + deck_top + g.seated_com_height_m + 1.0
+    hub_bottom = float(child.body_center_B_m[2] - 0.5 * child.body_size_m[2])
+    friction = f"{_f(g.foot_friction)} 0.01 0.001"
+    solref = f"{_f(g.contact_timeconst_s)} 1"
+    corners = ((1, 1), (-1, 1), (-1, -1), (1, -1))
+    feet = "\n        ".join(
+        f'<geom name="foot{i}_{k}" type="sphere" size="{_f(g.foot_radius_m)}" '
+        f'pos="{_f(sx * g.foot_offset_m)} {_f(sy * g.foot_offset_m)} {_f(-g.leg_length_m)}" '
+        f'contype="0" conaffinity="1" condim="3" friction="{friction}" solref="{solref}" mass="0" rgba="0.1 0.1 0.1 1"/>'
+        for k, (sx, sy) in enumerate(corners)
+    )
+    legs = "\n        ".join(
+        f'<geom type="capsule" fromto="0 0 {_f(hub_bottom)} {_f(sx * g.foot_offset_m)} {_f(sy * g.foot_offset_m)} '
+        f'{_f(-g.leg_length_m)}" size="0.006" contype="0" conaffinity="0" mass="0" group="1"/>'
+        for sx, sy in corners
+    )
+    return f"""
+    <body name="carrier{i}" pos="{_f(x0)} {_f(y0)} {_f(z0)}">
+      <freejoint name="carrier{i}_free"/>
+      {_inertial(carrier)}
+        {_vehicle_visuals(carrier, "0.3 0.3 0.35 1")}
+      <geom name="deck{i}" type="cylinder" pos="0 0 {_f(deck_top - g.deck_collision_half_m)}"
+            size="{_f(deck_r)} {_f(g.deck_collision_half_m)}" contype="1" conaffinity="0" condim="3"
+            friction="{friction}" solref="{solref}" mass="0" rgba="0.85 0.85 0.85 0" group="3"/>
+      <geom name="deck_plate{i}" type="cylinder" pos="0 0 {_f(deck_top - g.deck_plate_half_m)}"
+            size="{_f(deck_r)} {_f(g.deck_plate_half_m)}" contype="0" conaffinity="0" mass="0" rgba="0.85 0.85 0.85 1"/>
+      <geom name="marker{i}" type="box" pos="0 0 {_f(deck_top + 0.0005)}" size="0.15 0.15 0.0005"
+            material="marker" contype="0" conaffinity="0" mass="0" group="1"/>
+      <site name="carrier_range{i}" pos="0 0 {_f(deck_top)}" size="0.01"/>
+    </body>
+    <body name="child{i}" pos="{_f(x0)} {_f(y0)} {_f(child_z)}">
+      <freejoint name="child{i}_free"/>
+      {_inertial(child)}
+        {_vehicle_visuals(child, "0.8 0.35 0.1 1")}
+        {legs}
+        {feet}
+      <camera name="child_cam{i}" pos="0 0 {_f(hub_bottom - 0.005)}" fovy="{_f(g.camera_fovy_deg)}"/>
+      <site name="child_range{i}" pos="0 0 {_f(hub_bottom)}" size="0.01" euler="180 0 0"/>
+    </body>"""
+
+
+def build_mjcf(
+    n_envs: int,
+    carrier: VehicleParams,
+    child: VehicleParams,
+    world: RigidWorldConfig | None = None,
+    physics_dt_s: float = 0.004,
+) -> str:
+    """MJCF text for ``n_envs`` pairs (carrier CoM at ``world.altitude_m``, child 1 m above its seat)."""
+    g = world or RigidWorldConfig()
+    side = int(np.ceil(np.sqrt(n_envs)))
+    pairs = "".join(
+        _pair_xml(i, (g.spacing_m * (i % side), g.spacing_m * (i // side), g.altitude_m), carrier, child, g)
+        for i in range(n_envs)
+    )
+    welds = "\n    ".join(
+        f'<weld name="capture{i}" body1="carrier{i}" body2="child{i}" active="false"/>' for i in range(n_envs)
+    )
+    extent = g.spacing_m * side
+    return f"""<mujoco model="skydock_pairs">
+  <compiler angle="degree" autolimits="true"/>
+  <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="implicitfast"/>
+  <visual><global offwidth="640" offheight="480"/><quality shadowsize="2048"/></visual>
+  <asset>
+    <texture name="marker_tex" type="2d" builtin="checker" rgb1="0 0 0" rgb2="1 1 1" width="64" height="64"/>
+    <material name="marker" texture="marker_tex" texrepeat="3 3"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.35 0.45 0.3" rgb2="0.3 0.4 0.27" width="256" height="256"/>
+    <material name="ground" texture="grid" texrepeat="{_f(extent / 4)} {_f(extent / 4)}"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 50" dir="0 0 -1" directional="true"/>
+    <geom name="ground" type="plane" pos="0 0 0" size="{_f(extent + 50)} {_f(extent + 50)} 0.1" material="ground" contype="0" conaffinity="0"/>
+    {pairs}
+  </worldbody>
+  <equality>
+    {welds}
+  </equality>
+</mujoco>
+"""

@@ -1,0 +1,323 @@
+"""Terminal recovery in the MuJoCo rigid-body world (the paper's transfer model).
+
+``n_envs`` carrier/child pairs live in one ``MjModel`` (see :mod:`model`); one
+``mj_step`` advances them all. Per control step (50 ms) the shared
+:class:`~skydock.sim.recovery_loop.RecoveryLoop` turns the policy's action into the
+child's velocity reference (85/15 lateral blend with a visual servo, vertical descent
+supervised by the safety gate); then, at every 4 ms physics step, the PX4-like cascades
+of both vehicles compute rotor-speed commands, the first-order motor lag and the
+quadratic rotor model give each body's wrench, to which drag, the carrier-wake
+surrogate and OU gusts are added, and MuJoCo integrates the rigid bodies with deck
+contact. After the step the loop senses, estimates, gates, scores and observes exactly
+as in the terminal simulator. A capture switches the weld equality of that pair on.
+
+The 50 ms control period is not a whole number of 4 ms physics steps (12.5): control
+runs at the first physics step at or after each control instant (12 or 13 steps).
+
+Frames: world ENU z up, body FLU; the autonomy sees each pair in its own frame, whose
+origin is the pair's grid cell. ``p_M`` is the deck centre (carrier CoM + R_M (0, 0,
+deck height)); ``p_C`` the child's landing-gear reference point (CoM minus the seated
+height), so e = p_M - p_C is 0 when seated, as in the terminal simulator.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from skydock.config import SkydockConfig
+from skydock.disturbances import OUProcess, wake_force_n
+from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher, component_rng
+from skydock.sim.recovery_loop import SENSOR_COMPONENTS, RecoveryLoop, StepResult, sample_scenarios
+from skydock.sim.rigid.config import RigidConfig
+from skydock.sim.rigid.flight_control import CascadedController
+from skydock.sim.rigid.model import build_mjcf
+from skydock.sim.rigid.vehicles import carrier_params, child_params, drag_force_B, motor_lag_step, rotor_wrench_B
+from skydock.sim.rigid.world_config import RigidWorldConfig
+
+COMPONENTS = (*SENSOR_COMPONENTS, "gust", "carrier")
+
+
+def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
+    """(N, 4) wxyz unit quaternions -> (N, 3, 3) body-to-world rotations."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - w * z)
+    R[:, 0, 2] = 2 * (x * z + w * y)
+    R[:, 1, 0] = 2 * (x * y + w * z)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - w * x)
+    R[:, 2, 0] = 2 * (x * z - w * y)
+    R[:, 2, 1] = 2 * (y * z + w * x)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def roll_pitch(R: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) -> (N, 2) roll and pitch (rad), ZYX convention."""
+    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    pitch = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
+    return np.stack([roll, pitch], axis=1)
+
+
+def _rigid_sections(cfg: SkydockConfig) -> tuple[RigidConfig, RigidWorldConfig]:
+    rigid = getattr(cfg, "rigid", None)
+    world = getattr(cfg, "rigid_world", None)
+    return (rigid if isinstance(rigid, RigidConfig) else RigidConfig()), (
+        world if isinstance(world, RigidWorldConfig) else RigidWorldConfig()
+    )
+
+
+class RigidRecoveryWorld:
+    """Batched terminal recovery in MuJoCo; same interface as :class:`TerminalRecoverySim`."""
+
+    def __init__(
+        self,
+        n_envs: int,
+        cfg: SkydockConfig | None = None,
+        seed: int = 0,
+        seed_space: int = SEED_SPACE_TRAIN,
+        difficulty: float = 1.0,
+        auto_reset: bool = False,
+        track_stats: bool = True,
+    ) -> None:
+        if n_envs < 1:
+            raise ValueError("n_envs must be >= 1")
+        self.n = n_envs
+        self.cfg = cfg if cfg is not None else SkydockConfig()
+        self.rigid, self.world = _rigid_sections(self.cfg)
+        self.dt = self.cfg.timing.control_dt_s
+        self.physics_dt = self.cfg.timing.physics_dt_s
+        self.auto_reset = auto_reset
+        self.seed_space = seed_space
+        self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
+        self.dtype: Any = np.float64
+        self.pM, self.pC = carrier_params(self.rigid), child_params(self.rigid)
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(n_envs, self.pM, self.pC, self.world, self.physics_dt))
+        self.data = mujoco.MjData(self.model)
+        self._views()
+        w = self.world
+        self.loop = RecoveryLoop(n_envs, self.cfg, self.dtype, auto_reset, track_stats, w.use_blend, w.gate_enabled)
+        self.max_steps = self.loop.max_steps
+        rc = self.rigid
+        self.ctrl_M = CascadedController(self.pM, rc.control_carrier, n_envs)
+        self.ctrl_C = CascadedController(self.pC, rc.control_child, n_envs)
+        self.omega_M = np.zeros((n_envs, self.pM.n_rotors))
+        self.omega_C = np.zeros((n_envs, self.pC.n_rotors))
+        gust = self.cfg.disturbances.gust
+        self.gust_C = OUProcess(n_envs, 3, gust.correlation_time_s, self.dt)
+        self.gust_M = OUProcess(n_envs, 3, gust.correlation_time_s, self.dt)
+        self.k_dw = np.zeros(n_envs)
+        self.v_M0 = np.zeros((n_envs, 3))
+        self.p_ref_M = np.zeros((n_envs, 3))
+        self.trim_force_M = np.zeros((n_envs, 3))
+        self.physics_steps = 0
+        self.control_steps = 0
+        self.seed(seed)
+
+    # ------------------------------------------------------------------ MuJoCo views
+
+    def _views(self) -> None:
+        m, d, n = self.model, self.data, self.n
+        assert m.nq == 14 * n and m.nv == 12 * n, "one free carrier and one free child per environment"
+        self.qpos = d.qpos.reshape(n, 2, 7)  # [pos(3), quat wxyz(4)] of carrier (0) and child (1)
+        self.qvel = d.qvel.reshape(n, 2, 6)  # [lin vel world(3), ang vel body(3)]
+        self.xfrc = d.xfrc_applied[1:].reshape(n, 2, 6)  # [force world(3), torque world(3)] at the CoM
+        side = int(np.ceil(np.sqrt(n)))
+        i = np.arange(n)
+        self.origin = np.stack(
+            [self.world.spacing_m * (i % side), self.world.spacing_m * (i // side), np.full(n, self.world.altitude_m)],
+            axis=1,
+        )
+        self.deck_B = np.array([0.0, 0.0, self.pM.deck_height_m])
+        self.seat = self.world.seated_com_height_m
+        self.eq_ids = np.array([m.equality(f"capture{k}").id for k in range(n)])
+
+    # ------------------------------------------------------------------ seeding and episodes
+
+    def seed(self, seed: int) -> None:
+        """Re-seed every component and reset all rows."""
+        self._seed = int(seed)
+        names = ("initial", *COMPONENTS, *tuple(f"{c}/reset" for c in COMPONENTS))
+        rng = {name: component_rng(self._seed, name, self.seed_space) for name in names}
+        self.rng = rng
+        plan = [(rng["gust"], "normal", (2, self.n, 3)), *self.loop.attach_streams(rng)]
+        self.noise = NoisePrefetcher(plan, self.dtype, threaded=False)
+        self._reset_rows(np.arange(self.n))
+
+    def close(self) -> None:
+        self.noise.close()
+
+    def set_difficulty(self, difficulty: float) -> None:
+        self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        if seed is not None:
+            self.seed(seed)
+        else:
+            self._reset_rows(np.arange(self.n))
+        return self.loop.obs.copy()
+
+    @property
+    def obs(self) -> np.ndarray:
+        return self.loop.obs
+
+    @property
+    def ended(self) -> np.ndarray:
+        return self.loop.ended
+
+    @property
+    def gate(self) -> Any:
+        return self.loop.gate
+
+    @property
+    def _stats(self) -> dict[str, np.ndarray]:
+        return self.loop.stats
+
+    @property
+    def p_M(self) -> np.ndarray:
+        """(N, 3) deck centre in each pair's frame (true)."""
+        return self._true_state()["p_M"]
+
+    @property
+    def p_C(self) -> np.ndarray:
+        """(N, 3) child landing-gear point in each pair's frame (true)."""
+        return self._true_state()["p_C"]
+
+    def _reset_rows(self, idx: np.ndarray) -> None:
+        k = idx.shape[0]
+        if k == 0:
+            return
+        sc = sample_scenarios(self.rng, k, self.cfg, self.difficulty)
+        g = 9.80665
+        # carrier: hovering at its grid cell, moving with the deck velocity; the sampled trim
+        # tilt is produced by a steady force (wind on the large airframe) it must lean into
+        self.k_dw[idx] = sc.k_dw_n
+        self.v_M0[idx] = sc.v_M0_m_s
+        trim = np.tan(sc.tilt_static_rad) * self.pM.mass_kg * g
+        self.trim_force_M[idx, 0] = trim[:, 1]  # pitch leans into a force along +x
+        self.trim_force_M[idx, 1] = -trim[:, 0]  # roll leans into a force along -y
+        self.p_ref_M[idx] = self.origin[idx]
+        for i in idx:
+            self.data.eq_active[self.eq_ids[i]] = 0
+        q_level = np.array([1.0, 0.0, 0.0, 0.0])
+        self.qpos[idx, 0, :3] = self.origin[idx]
+        self.qpos[idx, 0, 3:] = q_level
+        self.qvel[idx, 0, :3] = sc.v_M0_m_s
+        self.qvel[idx, 0, 3:] = 0.0
+        deck_W = self.origin[idx] + self.deck_B
+        p_C = deck_W - sc.e0_m  # landing-gear point
+        self.qpos[idx, 1, :3] = p_C + np.array([0.0, 0.0, self.seat])
+        self.qpos[idx, 1, 3:] = q_level
+        self.qvel[idx, 1, :3] = sc.v_M0_m_s + sc.v_rel0_m_s
+        self.qvel[idx, 1, 3:] = 0.0
+        self.omega_M[idx] = self.pM.omega_hover_rad_s
+        self.omega_C[idx] = self.pC.omega_hover_rad_s
+        self.ctrl_M.reset(idx)
+        self.ctrl_C.reset(idx)
+        self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
+        self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
+        mujoco.mj_forward(self.model, self.data)
+        st = self._true_state()
+        self.loop.reset_rows(idx, st["p_C"][idx], st["v_C"][idx], st["p_M"][idx], st["v_M"][idx], st["tilt"][idx])
+
+    # ------------------------------------------------------------------ state
+
+    def _true_state(self) -> dict[str, np.ndarray]:
+        """Per-pair states in the pair's own frame (deck centre and landing-gear point)."""
+        qM, qC = self.qpos[:, 0], self.qpos[:, 1]
+        R_M = quat_to_rotmat(qM[:, 3:])
+        R_C = quat_to_rotmat(qC[:, 3:])
+        deck = qM[:, :3] + R_M @ self.deck_B - self.origin
+        gear = qC[:, :3] - self.origin - np.array([0.0, 0.0, self.seat])
+        return {
+            "p_M": deck,
+            "v_M": self.qvel[:, 0, :3].copy(),
+            "p_C": gear,
+            "v_C": self.qvel[:, 1, :3].copy(),
+            "tilt": roll_pitch(R_M),
+            "cam_axis": -R_C[:, :, 2],
+            "R_M": R_M,
+            "R_C": R_C,
+        }
+
+    # ------------------------------------------------------------------ step
+
+    def _substeps(self) -> int:
+        """Physics steps until the next control instant (12 or 13 for 50 ms / 4 ms)."""
+        target = round((self.control_steps + 1) * self.dt / self.physics_dt)
+        return max(1, target - self.physics_steps)
+
+    def step(self, action: np.ndarray) -> StepResult:
+        """One control step of every pair with normalised actions (N, 3)."""
+        a, v_ref_C = self.loop.command(action)
+        w_gust, *sensor_noise = self.noise.take()
+        f_gust_C = self.gust_C.step(w_gust[0])
+        f_gust_M = self.gust_M.step(w_gust[1])
+        for _ in range(self._substeps()):
+            self._physics_step(v_ref_C, f_gust_C, f_gust_M)
+        self.control_steps += 1
+        st = self._true_state()
+        res, success = self.loop.observe(
+            a, st["p_C"], st["v_C"], st["p_M"], st["v_M"], st["tilt"], sensor_noise, st["cam_axis"]
+        )
+        if self.world.weld_on_capture and success.any():
+            self._weld(np.flatnonzero(success))
+        if res.done_rows.size and self.auto_reset:
+            self._reset_rows(res.done_rows)
+            res.obs[res.done_rows] = self.loop.obs[res.done_rows]
+        self.loop.obs = res.obs
+        return res
+
+    def _physics_step(self, v_ref_C: np.ndarray, f_gust_C: np.ndarray, f_gust_M: np.ndarray) -> None:
+        h = self.physics_dt
+        qM, qC = self.qpos[:, 0], self.qpos[:, 1]
+        vM, vC = self.qvel[:, 0], self.qvel[:, 1]
+        self.p_ref_M += self.v_M0 * h
+        cmd_M = self.ctrl_M.update(qM[:, :3], vM[:, :3], qM[:, 3:], vM[:, 3:], self.v_M0, 0.0, h, p_ref_W=self.p_ref_M)
+        cmd_C = self.ctrl_C.update(qC[:, :3], vC[:, :3], qC[:, 3:], vC[:, 3:], v_ref_C, 0.0, h)
+        self.omega_M = motor_lag_step(self.omega_M, cmd_M, self.pM, h)
+        self.omega_C = motor_lag_step(self.omega_C, cmd_C, self.pC, h)
+        R_M = quat_to_rotmat(qM[:, 3:])
+        R_C = quat_to_rotmat(qC[:, 3:])
+        fM_B, tM_B = rotor_wrench_B(self.pM, self.omega_M)
+        fC_B, tC_B = rotor_wrench_B(self.pC, self.omega_C)
+        fM_B += drag_force_B(self.pM, np.einsum("nji,nj->ni", R_M, vM[:, :3]))
+        fC_B += drag_force_B(self.pC, np.einsum("nji,nj->ni", R_C, vC[:, :3]))
+        # wake of the carrier on the child, from the pair's geometry
+        deck = qM[:, :3] + R_M @ self.deck_B
+        gear = qC[:, :3] - np.array([0.0, 0.0, self.seat])
+        e = deck - gear
+        f_wake = wake_force_n(e[:, :2], -e[:, 2], self.k_dw, self.cfg.disturbances.wake)
+        self.xfrc[:, 0, :3] = np.einsum("nij,nj->ni", R_M, fM_B) + f_gust_M + self.trim_force_M
+        self.xfrc[:, 0, 3:] = np.einsum("nij,nj->ni", R_M, tM_B)
+        self.xfrc[:, 1, :3] = np.einsum("nij,nj->ni", R_C, fC_B) + f_gust_C + f_wake
+        self.xfrc[:, 1, 3:] = np.einsum("nij,nj->ni", R_C, tC_B)
+        mujoco.mj_step(self.model, self.data)
+        self.physics_steps += 1
+
+    def _weld(self, rows: np.ndarray) -> None:
+        """Switch the capture weld of ``rows`` on, holding their current relative pose."""
+        m, d = self.model, self.data
+        for i in rows:
+            eq = self.eq_ids[i]
+            if d.eq_active[eq]:
+                continue
+            p1, q1 = self.qpos[i, 0, :3], self.qpos[i, 0, 3:]
+            p2, q2 = self.qpos[i, 1, :3], self.qpos[i, 1, 3:]
+            R1 = quat_to_rotmat(q1[None])[0]
+            q1_inv = np.array([q1[0], -q1[1], -q1[2], -q1[3]])
+            rel_q = np.empty(4)
+            mujoco.mju_mulQuat(rel_q, q1_inv, q2)
+            m.eq_data[eq, 0:3] = 0.0  # anchor at body2's origin
+            m.eq_data[eq, 3:6] = R1.T @ (p2 - p1)
+            m.eq_data[eq, 6:10] = rel_q
+            m.eq_data[eq, 10] = 1.0
+            d.eq_active[eq] = 1
+
+    def captured(self) -> np.ndarray:
+        """(N,) bool: the capture weld of each pair is on."""
+        return self.data.eq_active[self.eq_ids].astype(bool)
