@@ -11,11 +11,13 @@ from gymnasium.vector.utils import batch_space
 from skydock.config import SkydockConfig
 from skydock.envs.spaces import action_space, observation_space
 from skydock.rng import SEED_SPACE_TRAIN
-from skydock.sim.terminal import TerminalRecoverySim
+from skydock.sim.worlds import make_world
 
 
 class TerminalRecoveryVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    """``num_envs`` terminal-recovery environments stepped as one numpy batch.
+    """``num_envs`` terminal-recovery environments stepped as one batch.
+
+    ``world``: ``"terminal"`` (the batched numpy simulator) or ``"rigid"`` (MuJoCo).
 
     Ended environments are reset in the same step: ``infos["final_obs"]`` (object array,
     mask ``infos["_final_obs"]``) holds their last observation and ``infos["outcome"]``
@@ -32,6 +34,7 @@ class TerminalRecoveryVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         difficulty: float = 1.0,
         seed_space: int = SEED_SPACE_TRAIN,
         track_stats: bool = False,
+        world: str = "terminal",
     ) -> None:
         self.num_envs = num_envs
         self.cfg = cfg if cfg is not None else SkydockConfig()
@@ -39,8 +42,8 @@ class TerminalRecoveryVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.sim = TerminalRecoverySim(
-            num_envs, self.cfg, seed=0, seed_space=seed_space, difficulty=difficulty, track_stats=track_stats
+        self.sim = make_world(
+            world, num_envs, self.cfg, 0, seed_space, difficulty, auto_reset=True, track_stats=track_stats
         )
 
     def reset(
