@@ -114,6 +114,8 @@ class RigidRecoveryWorld:
         self.v_M0 = np.zeros((n_envs, 3))
         self.p_ref_M = np.zeros((n_envs, 3))
         self.trim_force_M = np.zeros((n_envs, 3))
+        self.child_armed = np.ones(n_envs, dtype=bool)  # disarmed: rotors at idle (carried, powered down)
+        self.extra_force_C = np.zeros((n_envs, 3))  # external test/scenario force on the child, world, N
         self.physics_steps = 0
         self.control_steps = 0
         self.seed(seed)
@@ -279,6 +281,7 @@ class RigidRecoveryWorld:
         self.p_ref_M += self.v_M0 * h
         cmd_M = self.ctrl_M.update(qM[:, :3], vM[:, :3], qM[:, 3:], vM[:, 3:], self.v_M0, 0.0, h, p_ref_W=self.p_ref_M)
         cmd_C = self.ctrl_C.update(qC[:, :3], vC[:, :3], qC[:, 3:], vC[:, 3:], v_ref_C, 0.0, h)
+        cmd_C[~self.child_armed] = 0.0
         self.omega_M = motor_lag_step(self.omega_M, cmd_M, self.pM, h)
         self.omega_C = motor_lag_step(self.omega_C, cmd_C, self.pC, h)
         R_M = quat_to_rotmat(qM[:, 3:])
@@ -294,10 +297,25 @@ class RigidRecoveryWorld:
         f_wake = wake_force_n(e[:, :2], -e[:, 2], self.k_dw, self.cfg.disturbances.wake)
         self.xfrc[:, 0, :3] = np.einsum("nij,nj->ni", R_M, fM_B) + f_gust_M + self.trim_force_M
         self.xfrc[:, 0, 3:] = np.einsum("nij,nj->ni", R_M, tM_B)
-        self.xfrc[:, 1, :3] = np.einsum("nij,nj->ni", R_C, fC_B) + f_gust_C + f_wake
+        self.xfrc[:, 1, :3] = np.einsum("nij,nj->ni", R_C, fC_B) + f_gust_C + f_wake + self.extra_force_C
         self.xfrc[:, 1, 3:] = np.einsum("nij,nj->ni", R_C, tC_B)
         mujoco.mj_step(self.model, self.data)
         self.physics_steps += 1
+
+    def seat_child(self, rows: np.ndarray) -> None:
+        """Place the child of ``rows`` seated on the centre of its deck, at rest relative to the carrier."""
+        mujoco.mj_forward(self.model, self.data)
+        R_M = quat_to_rotmat(self.qpos[rows, 0, 3:])
+        deck = self.qpos[rows, 0, :3] + R_M @ self.deck_B
+        self.qpos[rows, 1, :3] = deck + R_M @ np.array([0.0, 0.0, self.seat])
+        self.qpos[rows, 1, 3:] = self.qpos[rows, 0, 3:]
+        self.qvel[rows, 1, :3] = self.qvel[rows, 0, :3]
+        self.qvel[rows, 1, 3:] = self.qvel[rows, 0, 3:]
+        mujoco.mj_forward(self.model, self.data)
+
+    def release(self, rows: np.ndarray) -> None:
+        """Switch the capture weld of ``rows`` off."""
+        self.data.eq_active[self.eq_ids[rows]] = 0
 
     def _weld(self, rows: np.ndarray) -> None:
         """Switch the capture weld of ``rows`` on, holding their current relative pose."""

@@ -1,0 +1,123 @@
+"""The MuJoCo rigid-body recovery world: contact, capture weld, outcomes, robustness."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skydock.config import SkydockConfig
+from skydock.controllers import TeacherController
+from skydock.sim.outcomes import Outcome
+from skydock.sim.recovery_loop import EPISODE_FIELDS, REWARD_TERMS
+from skydock.sim.rigid.world import RigidRecoveryWorld, quat_to_rotmat
+
+
+def hold(world: RigidRecoveryWorld, seconds: float, v_ref_C: np.ndarray | None = None) -> list[np.ndarray]:
+    """Physics steps with the child tracking ``v_ref_C`` (default: the deck velocity).
+
+    Returns the child's offset from the carrier in the carrier's body frame after each step.
+    """
+    steps = round(seconds / world.physics_dt)
+    zero = np.zeros((world.n, 3))
+    out = []
+    for _ in range(steps):
+        world._physics_step(world.v_M0 if v_ref_C is None else v_ref_C, zero, zero)
+        R_M = quat_to_rotmat(world.qpos[:, 0, 3:])
+        out.append(np.einsum("nji,nj->ni", R_M, world.qpos[:, 1, :3] - world.qpos[:, 0, :3]))
+    return out
+
+
+def fresh_world(n: int = 2, v_deck: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> RigidRecoveryWorld:
+    w = RigidRecoveryWorld(n, SkydockConfig(), seed=0, difficulty=0.0)
+    w.v_M0[:] = v_deck
+    w.qvel[:, 0, :3] = v_deck
+    w.trim_force_M[:] = 0.0
+    w.k_dw[:] = 0.0
+    return w
+
+
+@pytest.mark.parametrize("v_deck", [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0)])
+def test_seated_welded_child_stays_put(v_deck: tuple[float, float, float]) -> None:
+    """On a hovering and on a 1 m/s translating carrier the welded, disarmed child neither sinks nor jitters."""
+    w = fresh_world(2, v_deck)
+    w.seat_child(np.arange(2))
+    w._weld(np.arange(2))
+    w.child_armed[:] = False
+    rel = np.array(hold(w, 3.0))
+    drift = np.abs(rel - rel[0]).max()
+    assert drift < 2e-3
+    assert rel[-50:].std(axis=0).max() < 1e-4
+    if v_deck[0] > 0:
+        assert w.qpos[0, 0, 0] - w.origin[0, 0] == pytest.approx(3.0, abs=0.3)
+
+
+def test_released_child_is_pushed_off_but_welded_one_is_not() -> None:
+    """A 40 N lateral push slides a released, disarmed child off the deck; the weld holds a captured one."""
+    w = fresh_world(2)
+    w.seat_child(np.arange(2))
+    w._weld(np.array([0]))
+    w.child_armed[:] = False
+    w.extra_force_C[:] = (40.0, 0.0, 0.0)
+    rel = np.array(hold(w, 1.0))
+    assert np.abs(rel[-1, 0, :2] - rel[0, 0, :2]).max() < 5e-3  # welded
+    assert rel[-1, 1, 0] - rel[0, 1, 0] > 0.5  # released: pushed off the 0.475 m deck radius
+    assert w.captured().tolist() == [True, False]
+
+
+def test_unwelded_seated_child_rests_on_the_deck() -> None:
+    """Deck contact alone carries a disarmed child's weight: it settles at the seated height."""
+    w = fresh_world(1)
+    w.seat_child(np.arange(1))
+    w.child_armed[:] = False
+    rel = np.array(hold(w, 2.0))
+    expected = w.pM.deck_height_m + w.seat
+    assert rel[-1, 0, 2] == pytest.approx(expected, abs=2e-3)
+
+
+def test_episode_reports_the_terminal_simulators_fields() -> None:
+    """A recovery episode in MuJoCo gives the same outcome enum, reward terms and episode fields."""
+    cfg = SkydockConfig()
+    w = RigidRecoveryWorld(4, cfg, seed=3, difficulty=0.3)
+    teacher = TeacherController(cfg.autonomy)
+    obs = w.reset()
+    episodes: dict[str, list[np.ndarray]] = {}
+    for _ in range(w.max_steps):
+        res = w.step(teacher.act(obs))
+        obs = res.obs
+        assert set(res.reward_terms) == set(REWARD_TERMS)
+        np.testing.assert_allclose(res.reward, sum(res.reward_terms.values()), rtol=1e-6, atol=1e-6)
+        for k, v in res.episodes.items():
+            episodes.setdefault(k, []).append(v)
+        if w.ended.all():
+            break
+    assert w.ended.all()
+    table = {k: np.concatenate(v) for k, v in episodes.items()}
+    assert set(table) == set(EPISODE_FIELDS)
+    assert set(table["outcome"].astype(int)) <= {int(o) for o in Outcome if o != Outcome.RUNNING}
+    assert (table["outcome"] == Outcome.SUCCESS).sum() >= 3  # easy episodes: the teacher docks
+    assert w.captured()[table["outcome"] == Outcome.SUCCESS].all() if len(table["outcome"]) == 4 else True
+
+
+def test_random_actions_never_produce_nan() -> None:
+    cfg = SkydockConfig()
+    w = RigidRecoveryWorld(3, cfg, seed=1, difficulty=1.0, auto_reset=True)
+    g = np.random.default_rng(0)
+    obs = w.reset()
+    for _ in range(150):
+        res = w.step(g.uniform(-1, 1, (3, 3)))
+        assert np.isfinite(res.obs).all() and np.isfinite(res.reward).all()
+        assert np.isfinite(w.data.qpos).all()
+        assert not (res.outcome == Outcome.NUMERICAL_FAULT).any()
+    del obs
+
+
+def test_batched_pair_matches_single_pair_physics() -> None:
+    """Pair 0 of a 3-pair model follows the same trajectory as a 1-pair model from the same state."""
+    big, small = fresh_world(3), fresh_world(1)
+    for w in (big, small):
+        w.qpos[0, 1, :3] = w.qpos[0, 0, :3] + np.array([0.3, -0.2, 1.2])
+        w.qvel[0, 1, :3] = (0.1, 0.05, -0.2)
+    v_ref = np.array([[0.2, -0.1, -0.3]])
+    a = np.array(hold(big, 1.0, np.repeat(v_ref, 3, axis=0)))[:, 0]
+    b = np.array(hold(small, 1.0, v_ref))[:, 0]
+    np.testing.assert_allclose(a, b, atol=1e-9)
