@@ -12,6 +12,7 @@ import pytest
 
 from skydock.config import (
     _CROSS_CHECKS,
+    _SAME_VALUE,
     SkydockConfig,
     get_value,
     iter_params,
@@ -146,7 +147,10 @@ def random_valid_overrides(seed: int) -> dict[str, Any]:
     """Random in-range values for every numeric parameter (min <= max pairs kept), and flipped booleans."""
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {}
+    coupled = {a for a, _ in _SAME_VALUE}
     for key, f, value in PARAMS:
+        if key.startswith("rigid.") or key in coupled:
+            continue  # physically coupled (masses, propeller spacing): covered by tests/sim/rigid
         m = f.metadata
         if isinstance(value, bool):
             out[key] = not value
@@ -181,12 +185,16 @@ def test_toml_round_trip_random_values(tmp_path: Path, seed: int) -> None:
 def test_partial_toml_keeps_other_defaults(tmp_path: Path) -> None:
     """A TOML file with a few keys changes only those; an int in a float field is accepted as float."""
     path = tmp_path / "cfg.toml"
-    path.write_text("[sensors.marker]\ndropout_prob = 0.2\n\n[vehicles]\nchild_mass_kg = 2\n", encoding="utf-8")
+    path.write_text(
+        "[sensors.marker]\ndropout_prob = 0.2\n\n[vehicles]\nchild_mass_kg = 2\n\n[rigid.child]\nmass_kg = 2.0\n",
+        encoding="utf-8",
+    )
     cfg = load_config(path)
     assert cfg.sensors.marker.dropout_prob == 0.2
     assert cfg.vehicles.child_mass_kg == 2.0 and isinstance(cfg.vehicles.child_mass_kg, float)
     assert cfg.sensors.marker.noise_sigma_m == 0.015
-    assert with_overrides(cfg, {"sensors.marker.dropout_prob": 0.15, "vehicles.child_mass_kg": 1.9}) == SkydockConfig()
+    back = {"sensors.marker.dropout_prob": 0.15, "vehicles.child_mass_kg": 1.9, "rigid.child.mass_kg": 1.9}
+    assert with_overrides(cfg, back) == SkydockConfig()
 
 
 def test_overrides_apply_after_the_file(tmp_path: Path) -> None:

@@ -36,6 +36,8 @@ from skydock.config_base import (
 from skydock.errors import ConfigError
 from skydock.evaluation.failure_classes import FailureClassConfig
 from skydock.fieldlog.config import FieldLogConfig
+from skydock.sim.rigid.config import RigidConfig
+from skydock.sim.rigid.world_config import RigidWorldConfig
 
 T = TypeVar("T")
 
@@ -842,6 +844,8 @@ class SkydockConfig:
     tuning: TuningConfig = section(TuningConfig)
     evaluation: EvaluationConfig = section(EvaluationConfig)
     fieldlog: FieldLogConfig = section(FieldLogConfig)
+    rigid: RigidConfig = section(RigidConfig)
+    rigid_world: RigidWorldConfig = section(RigidWorldConfig)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -859,6 +863,13 @@ _CROSS_CHECKS: tuple[tuple[str, str], ...] = (
     ("initial.time_constant_min_s", "initial.time_constant_max_s"),
 )
 
+# The rigid-body world describes the same vehicles in detail: its values must agree.
+_SAME_VALUE: tuple[tuple[str, str], ...] = (
+    ("vehicles.carrier_mass_kg", "rigid.carrier.mass_kg"),
+    ("vehicles.child_mass_kg", "rigid.child.mass_kg"),
+    ("vehicles.deck_diameter_m", "rigid.carrier.deck_diameter_m"),
+)
+
 
 def validate(cfg: SkydockConfig) -> None:
     """Check every leaf's type and range, and the min <= max pairs."""
@@ -867,6 +878,10 @@ def validate(cfg: SkydockConfig) -> None:
         lo_v, hi_v = get_value(cfg, lo_key), get_value(cfg, hi_key)
         if lo_v > hi_v:
             raise ConfigError(f"{lo_key} = {lo_v!r} must not exceed {hi_key} = {hi_v!r}")
+    for a_key, b_key in _SAME_VALUE:
+        a_v, b_v = get_value(cfg, a_key), get_value(cfg, b_key)
+        if abs(a_v - b_v) > 1e-9 * max(1.0, abs(a_v)):
+            raise ConfigError(f"{a_key} = {a_v!r} must equal {b_key} = {b_v!r} (the same vehicle); set both")
     # 50 ms / 4 ms = 12.5 is the paper's own pair: worlds with a physics step schedule
     # control at the first physics step at or after each control instant (12 or 13 steps).
 
