@@ -71,3 +71,40 @@ def run_terminal_bench(cfg: SkydockConfig, seconds: float = 1.0) -> dict[str, An
         results.append(r)
         results.append(terminal_throughput(n, cfg, seconds=seconds, with_teacher=True))
     return {"benchmark": "terminal_simulator", "machine": machine_info(), "results": results}
+
+
+def rigid_throughput(n_envs: int, cfg: SkydockConfig, seconds: float = 2.0) -> dict[str, Any]:
+    """Control steps/s of the MuJoCo world (all loops, fixed action) and, in the same run, the raw
+    ``mj_step`` rate of the same model with no controller, expressed in control steps/s."""
+    import mujoco
+
+    from skydock.sim.rigid.world import RigidRecoveryWorld
+
+    world = RigidRecoveryWorld(n_envs, cfg, seed=12345, auto_reset=True, track_stats=False)
+    action = np.zeros((n_envs, 3))
+    action[:, 2] = -0.2
+    for _ in range(3):
+        world.step(action)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        world.step(action)
+        steps += 1
+    full = steps * n_envs / (time.perf_counter() - t0)
+    m, d = world.model, world.data
+    per_control = cfg.timing.control_dt_s / cfg.timing.physics_dt_s
+    k, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds / 2:
+        mujoco.mj_step(m, d)
+        k += 1
+    raw = k / (time.perf_counter() - t0) / per_control * n_envs
+    world.close()
+    return {
+        "n_envs": n_envs,
+        "control_steps_per_s": round(full),
+        "simulated_s_per_s": round(full * cfg.timing.control_dt_s, 1),
+        "raw_mujoco_control_steps_per_s": round(raw),
+        "fraction_of_raw": round(full / raw, 3),
+        "target_control_steps_per_s": 20_000,
+        "target_fraction_of_raw": 0.40,
+        "meets_target": full >= 20_000 and full / raw >= 0.40,
+    }

@@ -14,10 +14,12 @@ from skydock.runio import write_text_atomic
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from skydock.bench import run_terminal_bench
+    from skydock.bench import rigid_throughput, run_terminal_bench
 
     cfg = load_config(args.config, args.overrides)
     report = run_terminal_bench(cfg, seconds=args.seconds)
+    if not args.skip_rigid:
+        report["rigid"] = rigid_throughput(128, cfg, seconds=2 * args.seconds)
     print(json.dumps(report, indent=2))
     return 0
 
@@ -41,6 +43,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser("bench", help="measure simulator throughput; prints JSON")
     add_config_arguments(p)
     p.add_argument("--seconds", type=float, default=1.0, help="length of each timed window (s)")
+    p.add_argument("--skip-rigid", action="store_true", help="measure the terminal simulator only")
     p.set_defaults(func=_bench)
 
     p = sub.add_parser("docs", help="write the parameter reference generated from the config tree")
