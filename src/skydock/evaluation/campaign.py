@@ -154,8 +154,8 @@ def _run_batch(
         if n_trace:
             record(step)  # the step that ends an episode is still recorded
         if res.done_rows.size:
-            for k, v in res.episodes.items():
-                cols[k][res.done_rows] = v
+            for k, v in res.episodes.items():  # worlds may add fields (e.g. the rigid world's contacts)
+                cols.setdefault(k, np.full(n, np.nan))[res.done_rows] = v
             ended[res.done_rows] = True
             if n_trace:
                 alive &= ~ended[:n_trace]
@@ -200,7 +200,8 @@ def evaluate_controllers(
                 parts.append(cols)
                 if b == 0:
                     traces = tr if n_trace else {}
-            columns = {k: np.concatenate([p[k] for p in parts]) for k in (*EPISODE_FIELDS, "batch", "row")}
+            keys = list(dict.fromkeys(k for p in parts for k in p))
+            columns = {k: np.concatenate([p[k] for p in parts]) for k in keys}
             columns["outcome"] = columns["outcome"].astype(np.int64)
             columns["episode"] = np.arange(int(episodes), dtype=np.int64)
             meta = {

@@ -87,6 +87,22 @@ def controller_metrics(table: Mapping[str, np.ndarray]) -> dict[str, Any]:
         "gate_pauses_mean": float(pauses.mean()) if n else None,
         "gate_pauses_total": int(pauses.sum()),
         "outcomes": outcome_counts(outcome),
+        **_contact_outcomes(table),
+    }
+
+
+CONTACT_FIELDS = {"hard_contact": "contact_hard", "tip_over": "contact_tip_over", "bounce_off": "contact_bounce"}
+
+
+def _contact_outcomes(table: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """Contact outcomes of a world that reports them (the rigid-body world), as episode counts."""
+    if not all(f in table for f in CONTACT_FIELDS.values()):
+        return {}
+    return {
+        "contact_outcomes": {
+            name: int(np.count_nonzero(np.nan_to_num(np.asarray(table[f], dtype=float)) > 0.5))
+            for name, f in CONTACT_FIELDS.items()
+        }
     }
 
 
