@@ -29,6 +29,7 @@ from skydock.autonomy.estimator import RelativeStateEstimator
 from skydock.autonomy.observation import OBS_DIM, build_observation
 from skydock.autonomy.safety_gate import SafetyGate, gate_conditions, supervise_vertical
 from skydock.config import SkydockConfig
+from skydock.rng import component_rng
 from skydock.sensors import MarkerDetector, RangeSensor, RelativeStateBias, RTKReceiver
 from skydock.sim.outcomes import Outcome
 
@@ -68,6 +69,12 @@ EPISODE_FIELDS: tuple[str, ...] = (
     "boundary_hold_max_s",
     "estimate_error_max_m",
 )
+
+
+def episode_streams(seed: int, seed_space: int, components: tuple[str, ...]) -> dict[str, np.random.Generator]:
+    """``initial`` plus a per-step and a ``/reset`` generator for each component."""
+    names = ("initial", *components, *(f"{c}/reset" for c in components))
+    return {name: component_rng(seed, name, seed_space) for name in names}
 
 
 @dataclass

@@ -30,13 +30,14 @@ import numpy as np
 
 from skydock.config import SkydockConfig
 from skydock.disturbances import OUProcess, wake_force_n
-from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher, component_rng
+from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher
 from skydock.sim.recovery_loop import (
     EPISODE_FIELDS,
     REWARD_TERMS,
     SENSOR_COMPONENTS,
     RecoveryLoop,
     StepResult,
+    episode_streams,
     sample_scenarios,
 )
 
@@ -110,9 +111,7 @@ class TerminalRecoverySim:
     def seed(self, seed: int) -> None:
         """Re-seed every component (one generator per component) and reset all rows."""
         self._seed = int(seed)
-        names = ("initial", *COMPONENTS, *tuple(f"{c}/reset" for c in COMPONENTS))
-        rng = {name: component_rng(self._seed, name, self.seed_space) for name in names}
-        self.rng = rng
+        rng = self.rng = episode_streams(self._seed, self.seed_space, COMPONENTS)
         n = self.n
         plan = [
             (rng["gust"], "normal", (2, n, 3)),
