@@ -8,10 +8,17 @@ batched path; MuJoCo's broad phase skips the distant pairs). Per pair:
   rotor discs; the recovery deck, a ``deck_diameter_m`` cylinder above the rotor plane
   (the only carrier geom that collides); the fiducial marker, a visual plate on the deck;
   an upward range-sensor site at the deck centre.
-* ``child{i}``: free body, the quadrotor's mass and inertia; visual hub, arms, rotors;
-  four landing-leg feet (spheres, the only child geoms that collide, and only with the
-  deck); a downward camera and a downward range-sensor site.
+* ``child{i}``: free body, the quadrotor's mass and inertia; visual hub, arms, rotors
+  and legs; four landing-leg feet (spheres, the only child geoms that collide, and only
+  with the deck); a downward camera and a downward range-sensor site.
 * ``capture{i}``: a weld equality between the two bodies, inactive until capture.
+
+``visuals=False`` leaves out every geom that neither collides nor has mass (hub, arms,
+rotor discs, legs, deck plate, marker): the dynamics are the same, and with many pairs
+``mj_step`` is ~40 % cheaper (MuJoCo still computes the pose and bounding box of every
+geom). The world builds without them unless ``rigid_world.visual_geoms`` is on. The
+integrator is ``rigid_world.integrator`` (semi-implicit Euler by default: no joint
+damping, so nothing for an implicit integrator to do).
 
 Collision filter: deck ``contype=1, conaffinity=0``; feet ``contype=0, conaffinity=1``,
 so feet touch decks and nothing else touches anything. Rotor thrust, drag, wake and gusts
@@ -44,7 +51,9 @@ def _inertial(p: VehicleParams) -> str:
     return f'<inertial pos="0 0 0" mass="{_f(p.mass_kg)}" fullinertia="{_vec(full)}"/>'
 
 
-def _vehicle_visuals(p: VehicleParams, rgba: str) -> str:
+def _vehicle_visuals(p: VehicleParams, rgba: str, visuals: bool) -> str:
+    if not visuals:
+        return ""
     hx, hy, hz = (0.5 * np.asarray(p.body_size_m)).tolist()
     cx, cy, cz = np.asarray(p.body_center_B_m).tolist()
     out = [
@@ -65,7 +74,12 @@ def _vehicle_visuals(p: VehicleParams, rgba: str) -> str:
 
 
 def _pair_xml(
-    i: int, origin: tuple[float, float, float], carrier: VehicleParams, child: VehicleParams, g: RigidWorldConfig
+    i: int,
+    origin: tuple[float, float, float],
+    carrier: VehicleParams,
+    child: VehicleParams,
+    g: RigidWorldConfig,
+    visuals: bool,
 ) -> str:
     x0, y0, z0 = origin
     deck_top = carrier.deck_height_m
@@ -85,25 +99,31 @@ def _pair_xml(
         f'<geom type="capsule" fromto="0 0 {_f(hub_bottom)} {_f(sx * g.foot_offset_m)} {_f(sy * g.foot_offset_m)} '
         f'{_f(-g.leg_length_m)}" size="0.006" contype="0" conaffinity="0" mass="0" group="1"/>'
         for sx, sy in corners
+        if visuals
+    )
+    deck_visuals = (
+        f"""<geom name="deck_plate{i}" type="cylinder" pos="0 0 {_f(deck_top - g.deck_plate_half_m)}"
+            size="{_f(deck_r)} {_f(g.deck_plate_half_m)}" contype="0" conaffinity="0" mass="0" rgba="0.85 0.85 0.85 1"/>
+      <geom name="marker{i}" type="box" pos="0 0 {_f(deck_top + 0.0005)}" size="0.15 0.15 0.0005"
+            material="marker" contype="0" conaffinity="0" mass="0" group="1"/>"""
+        if visuals
+        else ""
     )
     return f"""
     <body name="carrier{i}" pos="{_f(x0)} {_f(y0)} {_f(z0)}">
       <freejoint name="carrier{i}_free"/>
       {_inertial(carrier)}
-        {_vehicle_visuals(carrier, "0.3 0.3 0.35 1")}
+        {_vehicle_visuals(carrier, "0.3 0.3 0.35 1", visuals)}
       <geom name="deck{i}" type="cylinder" pos="0 0 {_f(deck_top - g.deck_collision_half_m)}"
             size="{_f(deck_r)} {_f(g.deck_collision_half_m)}" contype="1" conaffinity="0" condim="3"
             friction="{friction}" solref="{solref}" mass="0" rgba="0.85 0.85 0.85 0" group="3"/>
-      <geom name="deck_plate{i}" type="cylinder" pos="0 0 {_f(deck_top - g.deck_plate_half_m)}"
-            size="{_f(deck_r)} {_f(g.deck_plate_half_m)}" contype="0" conaffinity="0" mass="0" rgba="0.85 0.85 0.85 1"/>
-      <geom name="marker{i}" type="box" pos="0 0 {_f(deck_top + 0.0005)}" size="0.15 0.15 0.0005"
-            material="marker" contype="0" conaffinity="0" mass="0" group="1"/>
+      {deck_visuals}
       <site name="carrier_range{i}" pos="0 0 {_f(deck_top)}" size="0.01"/>
     </body>
     <body name="child{i}" pos="{_f(x0)} {_f(y0)} {_f(child_z)}">
       <freejoint name="child{i}_free"/>
       {_inertial(child)}
-        {_vehicle_visuals(child, "0.8 0.35 0.1 1")}
+        {_vehicle_visuals(child, "0.8 0.35 0.1 1", visuals)}
         {legs}
         {feet}
       <camera name="child_cam{i}" pos="0 0 {_f(hub_bottom - 0.005)}" fovy="{_f(g.camera_fovy_deg)}"/>
@@ -117,12 +137,17 @@ def build_mjcf(
     child: VehicleParams,
     world: RigidWorldConfig | None = None,
     physics_dt_s: float = 0.004,
+    *,
+    visuals: bool = True,
 ) -> str:
-    """MJCF text for ``n_envs`` pairs (carrier CoM at ``world.altitude_m``, child 1 m above its seat)."""
+    """MJCF text for ``n_envs`` pairs (carrier CoM at ``world.altitude_m``, child 1 m above its seat).
+
+    ``visuals=False`` omits the non-colliding, massless visual geoms (same dynamics, cheaper ``mj_step``).
+    """
     g = world or RigidWorldConfig()
     side = int(np.ceil(np.sqrt(n_envs)))
     pairs = "".join(
-        _pair_xml(i, (g.spacing_m * (i % side), g.spacing_m * (i // side), g.altitude_m), carrier, child, g)
+        _pair_xml(i, (g.spacing_m * (i % side), g.spacing_m * (i // side), g.altitude_m), carrier, child, g, visuals)
         for i in range(n_envs)
     )
     welds = "\n    ".join(
@@ -131,7 +156,7 @@ def build_mjcf(
     extent = g.spacing_m * side
     return f"""<mujoco model="skydock_pairs">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="implicitfast"/>
+  <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="{g.integrator}"/>
   <visual><global offwidth="640" offheight="480"/><quality shadowsize="2048"/></visual>
   <asset>
     <texture name="marker_tex" type="2d" builtin="checker" rgb1="0 0 0" rgb2="1 1 1" width="64" height="64"/>

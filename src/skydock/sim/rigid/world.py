@@ -96,7 +96,8 @@ class RigidRecoveryWorld:
         self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
         self.dtype: Any = np.float64
         self.pM, self.pC = carrier_params(self.rigid), child_params(self.rigid)
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(n_envs, self.pM, self.pC, self.world, self.physics_dt))
+        xml = build_mjcf(n_envs, self.pM, self.pC, self.world, self.physics_dt, visuals=self.world.visual_geoms)
+        self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self._views()
         w = self.world

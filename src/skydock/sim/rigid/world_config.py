@@ -55,6 +55,19 @@ class RigidWorldConfig:
     weld_on_capture: bool = param(
         True, unit="-", paper=SEC_SIM, doc="Switch the post-capture weld (holonomic constraint) on at capture."
     )
+    visual_geoms: bool = param(
+        False,
+        unit="-",
+        doc="Build the non-colliding visual geoms (hub, arms, rotor discs, legs, deck plate, marker): needed only "
+        "for rendering; off they save ~40 % of mj_step with many pairs.",
+    )
+    integrator: str = param(
+        "Euler",
+        unit="-",
+        choices=("Euler", "implicitfast", "implicit"),
+        doc="MuJoCo integrator. The model has no joint damping, so semi-implicit Euler at 4 ms is stable; it is the "
+        "scheme of the numpy reference integrator (matched to round-off) and ~35 % cheaper per mj_step than implicitfast.",
+    )
 
     def __post_init__(self) -> None:
         validate_section(self, "rigid_world.")
