@@ -77,3 +77,14 @@ def test_sb3_adapter_marks_time_limit_truncation() -> None:
         assert info["TimeLimit.truncated"] is True
         assert info["terminal_observation"].shape == (12,)
     assert len(venv.drain_finished()) == 4
+
+
+def test_vector_env_over_the_rigid_world() -> None:
+    env = TerminalRecoveryVectorEnv(2, world="rigid")
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (2, 12)
+    for _ in range(20):
+        obs, _rew, _term, _trunc, infos = env.step(np.zeros((2, 3), dtype=np.float32))
+        assert env.observation_space.contains(obs.astype(np.float32))
+        assert set(infos["reward_terms"]) >= {"planar_error", "success"}
+    env.close()
