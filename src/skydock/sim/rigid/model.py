@@ -18,7 +18,10 @@ rotor discs, legs, deck plate, marker): the dynamics are the same, and with many
 ``mj_step`` is ~40 % cheaper (MuJoCo still computes the pose and bounding box of every
 geom). The world builds without them unless ``rigid_world.visual_geoms`` is on. The
 integrator is ``rigid_world.integrator`` (semi-implicit Euler by default: no joint
-damping, so nothing for an implicit integrator to do).
+damping, so nothing for an implicit integrator to do). The model has no passive
+damping at all, so MuJoCo's damper stage is switched off (``<flag damper="disable"/>``,
+identical results, ~6 % of ``mj_step``); contact and weld damping are constraint terms
+and unaffected.
 
 Collision filter: deck ``contype=1, conaffinity=0``; feet ``contype=0, conaffinity=1``,
 so feet touch decks and nothing else touches anything. Rotor thrust, drag, wake and gusts
@@ -156,7 +159,9 @@ def build_mjcf(
     extent = g.spacing_m * side
     return f"""<mujoco model="skydock_pairs">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="{g.integrator}"/>
+  <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="{g.integrator}">
+    <flag damper="disable"/>
+  </option>
   <visual><global offwidth="640" offheight="480"/><quality shadowsize="2048"/></visual>
   <asset>
     <texture name="marker_tex" type="2d" builtin="checker" rgb1="0 0 0" rgb2="1 1 1" width="64" height="64"/>
