@@ -44,6 +44,7 @@ def test_integrator_is_configurable() -> None:
     ):
         m = _model(1, RigidWorldConfig(integrator=name), False)
         assert m.opt.integrator == value
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_DAMPER  # no passive damping in the model
     assert RigidWorldConfig().integrator == "Euler"
     assert RigidWorldConfig().visual_geoms is False
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -121,3 +122,25 @@ def test_batched_pair_matches_single_pair_physics() -> None:
     a = np.array(hold(big, 1.0, np.repeat(v_ref, 3, axis=0)))[:, 0]
     b = np.array(hold(small, 1.0, v_ref))[:, 0]
     np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_generalized_forces_equal_the_body_wrench() -> None:
+    """The world's free-joint generalized forces are the wrench xfrc_applied would apply at each CoM."""
+    w = RigidRecoveryWorld(3, SkydockConfig(), seed=2, difficulty=1.0)
+    g = np.random.default_rng(1)
+    for _ in range(5):
+        w.step(g.uniform(-1, 1, (3, 3)))
+    zero = np.zeros((3, 3))
+    w._physics_step(w.v_M0, zero + 0.5, zero - 0.3)  # leaves this step's forces in qfrc_applied
+    m, d = w.model, w.data
+    mujoco.mj_forward(m, d)
+    qacc = d.qacc.copy()
+    assert np.abs(w.qfrc).max() > 1.0
+    xfrc = d.xfrc_applied[1:].reshape(3, 2, 6)
+    for b in range(2):
+        R = quat_to_rotmat(w.qpos[:, b, 3:])
+        xfrc[:, b, :3] = w.qfrc[:, b, :3]
+        xfrc[:, b, 3:] = np.einsum("nij,nj->ni", R, w.qfrc[:, b, 3:])
+    d.qfrc_applied[:] = 0.0
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc, qacc, rtol=1e-12, atol=1e-12 * np.abs(qacc).max())

@@ -31,6 +31,9 @@ caller holds, 20 Hz in the simulator):
 
 The controller knows the vehicle's nominal mass and inertia (PX4 knows its hover
 thrust); model error is taken up by the integrators.
+
+The arithmetic is in :mod:`~skydock.sim.rigid.kernels` (numba, one loop over the rows
+with scalar code); this module packs gains and state for it and keeps the batched API.
 """
 
 from __future__ import annotations
@@ -40,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.config import FlightControlConfig
 from skydock.sim.rigid.mixer import Allocation, Mixer
-from skydock.sim.rigid.rigid_body import cross3, quat_conj, quat_mul, quat_z_axis
 from skydock.sim.rigid.vehicles import VehicleParams
 
 __all__ = ["CascadedController", "ControlDebug", "attitude_from_thrust", "attitude_rate_setpoint"]
@@ -52,7 +55,7 @@ def _lpf_alpha(cutoff_hz: float, dt_s: float) -> float:
     return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
 
 
-def attitude_from_thrust(body_z_W: np.ndarray, yaw_rad: np.ndarray) -> np.ndarray:
+def attitude_from_thrust(body_z_W: np.ndarray, yaw_rad: np.ndarray | float) -> np.ndarray:
     """Attitude ``q_WB`` (N, 4) whose z axis is ``body_z_W`` (unit, (N, 3)) and whose heading is ``yaw_rad``.
 
     PX4's ``bodyzToAttitude`` in ENU/FLU: ``x_B = y_C x z_B`` (normalised) with
@@ -60,41 +63,9 @@ def attitude_from_thrust(body_z_W: np.ndarray, yaw_rad: np.ndarray) -> np.ndarra
     ``q_z(ψ) ⊗ q_y(θ) ⊗ q_x(φ)`` where ``(a, b, c) = R_z(-ψ) z_B`` and
     ``θ = atan2(a, c)``, ``φ = atan2(-b, sqrt(a² + c²))``.
     """
-    yaw = np.asarray(yaw_rad, dtype=np.float64)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    zx, zy, zz = body_z_W[:, 0], body_z_W[:, 1], body_z_W[:, 2]
-    a = cy * zx + sy * zy
-    b = -sy * zx + cy * zy
-    c = zz
-    theta = np.arctan2(a, c)
-    phi = np.arctan2(-b, np.sqrt(a * a + c * c))
-    ch, sh = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-    ct, st = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    cp, sp = np.cos(0.5 * phi), np.sin(0.5 * phi)
-    r0, r1, r2, r3 = ct * cp, ct * sp, st * cp, -st * sp  # q_y(θ) ⊗ q_x(φ)
-    return np.stack([ch * r0 - sh * r3, ch * r1 - sh * r2, ch * r2 + sh * r1, ch * r3 + sh * r0], axis=-1)
-
-
-def _quat_between(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Shortest rotation (N, 4) taking unit vectors ``src`` to ``dst`` (PX4 ``Quaternion(src, dst)``)."""
-    cr = cross3(src, dst)
-    dt = np.sum(src * dst, axis=-1)
-    w = dt + np.sqrt(np.sum(src * src, axis=-1) * np.sum(dst * dst, axis=-1))
-    anti = (np.linalg.norm(cr, axis=-1) < 1e-6) & (dt < 0.0)
-    if np.any(anti):
-        # 180 deg: rotate about any axis orthogonal to src
-        a = np.abs(src)
-        pick = np.argmin(a, axis=-1)
-        axis = np.eye(3)[pick]
-        cr = np.where(anti[:, None], cross3(src, axis), cr)
-        w = np.where(anti, 0.0, w)
-    q = np.concatenate([w[:, None], cr], axis=-1)
-    out: np.ndarray = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return out
-
-
-def _canonical(q: np.ndarray) -> np.ndarray:
-    out: np.ndarray = np.where(q[:, :1] < 0.0, -q, q)
+    z = kn.rows(body_z_W, -1, 3)
+    out = np.empty((z.shape[0], 4))
+    kn.attitude_from_thrust_kernel(z, kn.rows(yaw_rad, z.shape[0]), out)
     return out
 
 
@@ -110,24 +81,29 @@ def attitude_rate_setpoint(
 ) -> np.ndarray:
     """PX4 ``AttitudeControl::update``: body-rate setpoint (N, 3) from the quaternion error, before limits.
 
-    ``body_z_W`` / ``body_z_sp_W`` are the z axes of ``q_WB`` / ``q_sp_WB`` if already known.
+    The reduced (tilt-only) rotation between the body z axes is corrected first, the yaw
+    error is weighted by ``yaw_weight``; ``ω_sp = K · 2 sign(q_e,w) q_e,xyz`` (yaw gain
+    divided by the weight, so a pure yaw error gets ``gain_yaw``). ``body_z_W`` /
+    ``body_z_sp_W`` are the z axes of ``q_WB`` / ``q_sp_WB`` if already known.
     """
-    e_z = quat_z_axis(q_WB) if body_z_W is None else body_z_W
-    e_z_d = quat_z_axis(q_sp_WB) if body_z_sp_W is None else body_z_sp_W
-    qd_red = _quat_between(e_z, e_z_d)
-    degenerate = (np.abs(qd_red[:, 1]) > 1.0 - 1e-5) | (np.abs(qd_red[:, 2]) > 1.0 - 1e-5)
-    qd_red = np.where(degenerate[:, None], q_sp_WB, quat_mul(qd_red, q_WB))
-    q_mix = _canonical(quat_mul(quat_conj(qd_red), q_sp_WB))
-    w_mix = np.clip(q_mix[:, 0], -1.0, 1.0)
-    z_mix = np.clip(q_mix[:, 3], -1.0, 1.0)
-    yw = min(max(yaw_weight, 0.0), 1.0)
-    zeros = np.zeros_like(w_mix)
-    q_yaw = np.stack([np.cos(yw * np.arccos(w_mix)), zeros, zeros, np.sin(yw * np.arcsin(z_mix))], axis=-1)
-    qd = quat_mul(qd_red, q_yaw)
-    qe = _canonical(quat_mul(quat_conj(q_WB), qd))
-    eq = 2.0 * qe[:, 1:]
-    k_yaw = gain_yaw / yw if yw > 1e-4 else gain_yaw
-    out: np.ndarray = eq * np.array([gain_rp, gain_rp, k_yaw])
+    q = kn.rows(q_WB, -1, 4)
+    n = q.shape[0]
+    q_sp = kn.rows(q_sp_WB, n, 4)
+    e_z = kn.rows(body_z_W, n, 3) if body_z_W is not None else np.zeros((n, 3))
+    e_z_sp = kn.rows(body_z_sp_W, n, 3) if body_z_sp_W is not None else np.zeros((n, 3))
+    out = np.empty((n, 3))
+    kn.attitude_rate_setpoint_kernel(
+        q,
+        q_sp,
+        e_z,
+        e_z_sp,
+        body_z_W is not None,
+        body_z_sp_W is not None,
+        float(gain_rp),
+        float(gain_yaw),
+        float(yaw_weight),
+        out,
+    )
     return out
 
 
@@ -146,11 +122,48 @@ class ControlDebug:
     allocation: Allocation
 
 
+def controller_gains(params: VehicleParams, cfg: FlightControlConfig, mixer: Mixer) -> np.ndarray:
+    """The gains and limits of one airframe as the kernels' float64 vector (``kernels.G_*`` layout)."""
+    c = cfg
+    G = np.zeros(kn.N_GAINS)
+    G[kn.G_VEL_P : kn.G_VEL_P + 3] = (c.vel_p_xy, c.vel_p_xy, c.vel_p_z)
+    G[kn.G_VEL_I : kn.G_VEL_I + 3] = (c.vel_i_xy, c.vel_i_xy, c.vel_i_z)
+    G[kn.G_VEL_D : kn.G_VEL_D + 3] = (c.vel_d_xy, c.vel_d_xy, c.vel_d_z)
+    G[kn.G_VEL_INT_LIM : kn.G_VEL_INT_LIM + 3] = (c.vel_int_lim_xy_m_s2, c.vel_int_lim_xy_m_s2, c.vel_int_lim_z_m_s2)
+    G[kn.G_POS_P : kn.G_POS_P + 3] = (c.pos_p_xy, c.pos_p_xy, c.pos_p_z)
+    G[kn.G_RATE_P : kn.G_RATE_P + 3] = (c.rate_p_rp, c.rate_p_rp, c.rate_p_yaw)
+    G[kn.G_RATE_I : kn.G_RATE_I + 3] = (c.rate_i_rp, c.rate_i_rp, c.rate_i_yaw)
+    G[kn.G_RATE_D : kn.G_RATE_D + 3] = (c.rate_d_rp, c.rate_d_rp, c.rate_d_yaw)
+    G[kn.G_RATE_MAX : kn.G_RATE_MAX + 3] = np.deg2rad([c.rate_max_rp_deg_s, c.rate_max_rp_deg_s, c.rate_max_yaw_deg_s])
+    G[kn.G_TAN_TILT] = math.tan(math.radians(c.tilt_max_deg))
+    G[kn.G_MASS] = params.mass_kg
+    G[kn.G_GRAVITY] = params.gravity_m_s2
+    G[kn.G_VEL_MAX_XY] = c.vel_max_xy_m_s
+    G[kn.G_VEL_MAX_Z] = c.vel_max_z_m_s
+    G[kn.G_ACC_XY] = c.acc_xy_max_m_s2
+    G[kn.G_ACC_DOWN] = c.acc_down_max_m_s2
+    G[kn.G_ACC_UP] = c.acc_up_max_m_s2
+    G[kn.G_KP_XY] = max(c.vel_p_xy, 1e-6)
+    G[kn.G_ATT_RP] = c.att_p_rp
+    G[kn.G_ATT_YAW] = c.att_p_yaw
+    G[kn.G_YAW_W] = c.yaw_weight
+    G[kn.G_RATE_INT_LIM] = c.rate_int_lim_rad_s2
+    G[kn.G_U_MIN] = mixer.u_min
+    G[kn.G_U_MAX] = mixer.u_max
+    G[kn.G_TOL : kn.G_TOL + 4] = mixer.tol
+    return G
+
+
 class CascadedController:
     """PX4-like cascaded controller for N vehicles with the same parameters.
 
     ``update(p_W, v_W, q_WB, omega_B, v_ref_W, yaw_ref, dt)`` returns rotor speed
     commands ``(N, n_rotors)`` in rad/s within ``[omega_min, omega_max]``.
+
+    State (integrators, filters, last inputs, saturation flags) lives in ``state``
+    (N, ``kernels.N_STATE``) and ``flags`` (N, ``kernels.N_FLAGS``); ``vel_int``,
+    ``rate_int``, ``v_prev``, ``acc_f``, ``omega_prev``, ``alpha_f``, ``fresh``,
+    ``sat_pos`` and ``sat_neg`` are views into them (modify in place).
     """
 
     def __init__(self, params: VehicleParams, cfg: FlightControlConfig, n: int) -> None:
@@ -161,28 +174,29 @@ class CascadedController:
         self.J = np.array(params.inertia_B_kg_m2)
         self.mass_kg = params.mass_kg
         self.g = params.gravity_m_s2
-        c = cfg
-        self.k_vel_p = np.array([c.vel_p_xy, c.vel_p_xy, c.vel_p_z])
-        self.k_vel_i = np.array([c.vel_i_xy, c.vel_i_xy, c.vel_i_z])
-        self.k_vel_d = np.array([c.vel_d_xy, c.vel_d_xy, c.vel_d_z])
-        self.vel_int_lim = np.array([c.vel_int_lim_xy_m_s2, c.vel_int_lim_xy_m_s2, c.vel_int_lim_z_m_s2])
-        self.k_pos_p = np.array([c.pos_p_xy, c.pos_p_xy, c.pos_p_z])
-        self.k_rate_p = np.array([c.rate_p_rp, c.rate_p_rp, c.rate_p_yaw])
-        self.k_rate_i = np.array([c.rate_i_rp, c.rate_i_rp, c.rate_i_yaw])
-        self.k_rate_d = np.array([c.rate_d_rp, c.rate_d_rp, c.rate_d_yaw])
-        self.rate_max = np.deg2rad([c.rate_max_rp_deg_s, c.rate_max_rp_deg_s, c.rate_max_yaw_deg_s])
-        self.tan_tilt_max = math.tan(math.radians(c.tilt_max_deg))
+        self.gains = controller_gains(params, cfg, self.mixer)
         # state
-        self.vel_int = np.zeros((self.n, 3))
-        self.rate_int = np.zeros((self.n, 3))
-        self.v_prev = np.zeros((self.n, 3))
-        self.acc_f = np.zeros((self.n, 3))
-        self.omega_prev = np.zeros((self.n, 3))
-        self.alpha_f = np.zeros((self.n, 3))
-        self.fresh = np.ones(self.n, dtype=bool)
-        self.sat_pos = np.zeros((self.n, 4), dtype=bool)  # mixer could not give more of [T, τx, τy, τz]
-        self.sat_neg = np.zeros((self.n, 4), dtype=bool)
-        self.debug: ControlDebug | None = None
+        n, nr = self.n, params.n_rotors
+        self.state = np.zeros((n, kn.N_STATE))
+        self.flags = np.zeros((n, kn.N_FLAGS), dtype=bool)
+        self.vel_int = self.state[:, kn.S_VEL_INT : kn.S_VEL_INT + 3]
+        self.rate_int = self.state[:, kn.S_RATE_INT : kn.S_RATE_INT + 3]
+        self.v_prev = self.state[:, kn.S_V_PREV : kn.S_V_PREV + 3]
+        self.acc_f = self.state[:, kn.S_ACC_F : kn.S_ACC_F + 3]
+        self.omega_prev = self.state[:, kn.S_W_PREV : kn.S_W_PREV + 3]
+        self.alpha_f = self.state[:, kn.S_ALPHA_F : kn.S_ALPHA_F + 3]
+        self.fresh = self.flags[:, kn.F_FRESH]
+        self.sat_pos = self.flags[:, kn.F_SAT_POS : kn.F_SAT_POS + 4]  # mixer could not give more of [T, τx, τy, τz]
+        self.sat_neg = self.flags[:, kn.F_SAT_NEG : kn.F_SAT_NEG + 4]
+        self.fresh[:] = True
+        # outputs of the last update
+        self._debug = np.zeros((n, kn.N_DEBUG))
+        self._omega = np.zeros((n, nr))
+        self._wrench = np.zeros((n, 4))
+        self._miss = np.zeros((n, 4))
+        self._sat = np.zeros((n, 4), dtype=bool)
+        self._zeros3 = np.zeros((n, 3))
+        self.updates = 0  # number of updates so far (the world's fused kernel counts its own)
 
     @property
     def n_rotors(self) -> int:
@@ -191,15 +205,32 @@ class CascadedController:
     def reset(self, idx: np.ndarray | slice | None = None) -> None:
         """Clear integrators, filters and saturation flags of rows ``idx`` (all if None; index or bool mask)."""
         sel = slice(None) if idx is None else idx
-        for a in (self.vel_int, self.rate_int, self.v_prev, self.acc_f, self.omega_prev, self.alpha_f):
-            a[sel] = 0.0
-        self.sat_pos[sel] = False
-        self.sat_neg[sel] = False
+        self.state[sel] = 0.0
+        self.flags[sel] = False
         self.fresh[sel] = True
 
     def hover_omega(self) -> np.ndarray:
         """Rotor speeds (N, n_rotors) of exact hover."""
         return np.full((self.n, self.n_rotors), self.params.omega_hover_rad_s)
+
+    def kernel_args(self, dt: float) -> tuple[object, ...]:
+        """The controller's arguments of the kernels (gains, inertia, mixer, state, outputs, filter constants)."""
+        c = self.cfg
+        return (
+            self.gains,
+            self.J,
+            self.mixer.A_k,
+            self.mixer.B_k,
+            self.state,
+            self.flags,
+            self._debug,
+            self._omega,
+            self._wrench,
+            self._miss,
+            self._sat,
+            _lpf_alpha(c.vel_d_cutoff_hz, dt),
+            _lpf_alpha(c.rate_d_cutoff_hz, dt),
+        )
 
     def update(
         self,
@@ -220,96 +251,61 @@ class CascadedController:
         ``v_ref_W`` (which then acts as a velocity feed-forward). ``a_ff_W`` is an
         optional acceleration feed-forward (m/s^2).
         """
-        c = self.cfg
         n = self.n
         dt = float(dt)
-        p_W = np.asarray(p_W, dtype=np.float64).reshape(n, 3)
-        v_W = np.asarray(v_W, dtype=np.float64).reshape(n, 3)
-        q_WB = np.asarray(q_WB, dtype=np.float64).reshape(n, 4)
-        omega_B = np.asarray(omega_B, dtype=np.float64).reshape(n, 3)
-        v_ref = np.asarray(v_ref_W, dtype=np.float64).reshape(n, 3)
-        yaw = np.broadcast_to(np.asarray(yaw_ref, dtype=np.float64), (n,))
-
-        # Measured derivatives (zero on the first step after a reset), low-passed.
-        fresh = self.fresh[:, None]
-        self.v_prev = np.where(fresh, v_W, self.v_prev)
-        self.omega_prev = np.where(fresh, omega_B, self.omega_prev)
-        self.acc_f += _lpf_alpha(c.vel_d_cutoff_hz, dt) * ((v_W - self.v_prev) / dt - self.acc_f)
-        self.alpha_f += _lpf_alpha(c.rate_d_cutoff_hz, dt) * ((omega_B - self.omega_prev) / dt - self.alpha_f)
-        self.v_prev = v_W.copy()
-        self.omega_prev = omega_B.copy()
-        self.fresh[:] = False
-
-        # 1. position hold
-        if p_ref_W is not None:
-            v_pos = self.k_pos_p * (np.asarray(p_ref_W, dtype=np.float64).reshape(n, 3) - p_W)
-            v_xy = np.linalg.norm(v_pos[:, :2], axis=1, keepdims=True)
-            v_pos[:, :2] *= np.minimum(1.0, c.vel_max_xy_m_s / np.maximum(v_xy, 1e-12))
-            v_pos[:, 2] = np.clip(v_pos[:, 2], -c.vel_max_z_m_s, c.vel_max_z_m_s)
-            v_ref = v_ref + v_pos
-
-        # 2. velocity PID (world)
-        e_v = v_ref - v_W
-        a_raw = self.k_vel_p * e_v + self.vel_int - self.k_vel_d * self.acc_f
-        if a_ff_W is not None:
-            a_raw = a_raw + np.asarray(a_ff_W, dtype=np.float64).reshape(n, 3)
-        a_sp = a_raw.copy()
-        a_xy = np.linalg.norm(a_sp[:, :2], axis=1, keepdims=True)
-        a_sp[:, :2] *= np.minimum(1.0, c.acc_xy_max_m_s2 / np.maximum(a_xy, 1e-12))
-        a_sp[:, 2] = np.clip(a_sp[:, 2], -c.acc_down_max_m_s2, c.acc_up_max_m_s2)
-
-        # 3. thrust vector, tilt limit, attitude setpoint, collective thrust
-        F = self.mass_kg * (a_sp + np.array([0.0, 0.0, self.g]))
-        F_xy = np.linalg.norm(F[:, :2], axis=1, keepdims=True)
-        F[:, :2] *= np.minimum(1.0, F[:, 2:3] * self.tan_tilt_max / np.maximum(F_xy, 1e-12))
-        a_prod = F / self.mass_kg - np.array([0.0, 0.0, self.g])
-        body_z_sp = F / np.linalg.norm(F, axis=1, keepdims=True)
-        q_sp = attitude_from_thrust(body_z_sp, yaw)
-        body_z = quat_z_axis(q_WB)
-        thrust = np.maximum(np.einsum("ni,ni->n", F, body_z), 0.0)
-
-        # velocity integrator with anti-windup (uses the limits of this step)
-        e_int = e_v.copy()
-        kp_xy = max(c.vel_p_xy, 1e-6)
-        e_int[:, :2] -= (2.0 / kp_xy) * (a_raw[:, :2] - a_prod[:, :2])
-        up_sat = (a_raw[:, 2] > c.acc_up_max_m_s2) | self.sat_pos[:, 0]
-        down_sat = (a_raw[:, 2] < -c.acc_down_max_m_s2) | self.sat_neg[:, 0]
-        e_int[:, 2] = np.where((up_sat & (e_v[:, 2] > 0.0)) | (down_sat & (e_v[:, 2] < 0.0)), 0.0, e_v[:, 2])
-        self.vel_int = np.clip(self.vel_int + self.k_vel_i * e_int * dt, -self.vel_int_lim, self.vel_int_lim)
-
-        # 4. attitude -> body-rate setpoint
-        rate_sp = attitude_rate_setpoint(
-            q_WB, q_sp, c.att_p_rp, c.att_p_yaw, c.yaw_weight, body_z_W=body_z, body_z_sp_W=body_z_sp
+        G, J, A, B, st, fl, dbg, om, wr, mi, sa, a_v, a_w = self.kernel_args(dt)
+        kn.controller_kernel(
+            kn.rows(p_W, n, 3),
+            kn.rows(v_W, n, 3),
+            kn.rows(q_WB, n, 4),
+            kn.rows(omega_B, n, 3),
+            kn.rows(v_ref_W, n, 3),
+            kn.rows(yaw_ref, n),
+            self._zeros3 if p_ref_W is None else kn.rows(p_ref_W, n, 3),
+            self._zeros3 if a_ff_W is None else kn.rows(a_ff_W, n, 3),
+            p_ref_W is not None,
+            a_ff_W is not None,
+            dt,
+            a_v,
+            a_w,
+            G,
+            J,
+            A,
+            B,
+            st,
+            fl,
+            dbg,
+            om,
+            wr,
+            mi,
+            sa,
         )
-        rate_sp = np.clip(rate_sp, -self.rate_max, self.rate_max)
+        self.updates += 1
+        return self._omega.copy()
 
-        # 5. rate PID -> torque
-        e_w = rate_sp - omega_B
-        alpha_sp = self.k_rate_p * e_w + self.rate_int - self.k_rate_d * self.alpha_f
-        Jw = omega_B @ self.J.T
-        torque = alpha_sp @ self.J.T + cross3(omega_B, Jw)
+    @property
+    def debug(self) -> ControlDebug | None:
+        """Intermediate signals of the last update (copies), None before the first."""
+        if self.updates == 0:
+            return None
+        d = self._debug
 
-        # 6. mixer
-        alloc = self.mixer.allocate(thrust, torque)
+        def cols(k: int, m: int) -> np.ndarray:
+            return d[:, k : k + m].copy()
 
-        # rate integrator (PX4): no growth in the direction the mixer saturated; I factor; clamp
-        self.sat_pos = alloc.saturated & (alloc.unachieved > 0.0)
-        self.sat_neg = alloc.saturated & (alloc.unachieved < 0.0)
-        e_i = np.where(self.sat_pos[:, 1:], np.minimum(e_w, 0.0), e_w)
-        e_i = np.where(self.sat_neg[:, 1:], np.maximum(e_i, 0.0), e_i)
-        i_factor = np.maximum(0.0, 1.0 - (e_i / math.radians(400.0)) ** 2)
-        lim = c.rate_int_lim_rad_s2
-        self.rate_int = np.clip(self.rate_int + i_factor * self.k_rate_i * e_i * dt, -lim, lim)
-
-        self.debug = ControlDebug(
-            v_ref_W=v_ref,
-            a_sp_W=a_prod,
-            thrust_sp_W=F,
-            thrust_N=thrust,
-            q_sp_WB=q_sp,
-            rate_sp_B=rate_sp,
-            alpha_sp_B=alpha_sp,
-            torque_sp_B=torque,
-            allocation=alloc,
+        return ControlDebug(
+            v_ref_W=cols(kn.D_V_REF, 3),
+            a_sp_W=cols(kn.D_A_SP, 3),
+            thrust_sp_W=cols(kn.D_F_SP, 3),
+            thrust_N=d[:, kn.D_THRUST].copy(),
+            q_sp_WB=cols(kn.D_Q_SP, 4),
+            rate_sp_B=cols(kn.D_RATE_SP, 3),
+            alpha_sp_B=cols(kn.D_ALPHA_SP, 3),
+            torque_sp_B=cols(kn.D_TORQUE, 3),
+            allocation=Allocation(
+                omega_rad_s=self._omega.copy(),
+                wrench=self._wrench.copy(),
+                unachieved=self._miss.copy(),
+                saturated=self._sat.copy(),
+            ),
         )
-        return alloc.omega_rad_s

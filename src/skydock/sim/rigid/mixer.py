@@ -26,6 +26,8 @@ Each desaturation step uses PX4's gain: with the actuators outside the bounds, t
 shift along direction ``d`` that brings each one to its bound is ``k_i``; the applied
 gain is ``min(0, min k_i) + max(0, max k_i)``, followed by a second pass at half gain,
 which balances saturation at both ends.
+
+The allocation itself is :func:`skydock.sim.rigid.kernels.mixer_kernel` (numba, per row).
 """
 
 from __future__ import annotations
@@ -34,11 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.vehicles import VehicleParams
 
 __all__ = ["Allocation", "Mixer", "allocation_matrix"]
-
-_EPS = 1e-12
 
 
 def allocation_matrix(params: VehicleParams) -> np.ndarray:
@@ -71,29 +72,6 @@ class Allocation:
         return out
 
 
-def _desat_gain(u: np.ndarray, d: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """PX4's desaturation gain per row: shift along ``d`` that brings saturated actuators to their bounds."""
-    valid = np.abs(d) > _EPS
-    safe_d = np.where(valid, d, 1.0)
-    k_lo = np.where(valid & (u < lo), (lo - u) / safe_d, 0.0)
-    k_hi = np.where(valid & (u > hi), (hi - u) / safe_d, 0.0)
-    k_min = np.minimum(k_lo.min(axis=1), k_hi.min(axis=1)).clip(max=0.0)
-    k_max = np.maximum(k_lo.max(axis=1), k_hi.max(axis=1)).clip(min=0.0)
-    out: np.ndarray = k_min + k_max
-    return out
-
-
-def _desaturate(
-    u: np.ndarray, d: np.ndarray, lo: float, hi: float, g_lo: np.ndarray | float, g_hi: np.ndarray | float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Shift ``u`` along ``d`` (PX4: full gain, then half of the residual gain), total gain in [g_lo, g_hi]."""
-    g1 = np.clip(_desat_gain(u, d, lo, hi), g_lo, g_hi)
-    u = u + g1[:, None] * d
-    g2 = np.clip(0.5 * _desat_gain(u, d, lo, hi), np.asarray(g_lo) - g1, np.asarray(g_hi) - g1)
-    u = u + g2[:, None] * d
-    return u, g1 + g2
-
-
 class Mixer:
     """Wrench -> rotor speed commands for one airframe, batched over N vehicles."""
 
@@ -103,11 +81,12 @@ class Mixer:
         self.B = np.linalg.pinv(self.A)  # (n, 4)
         self.u_min = params.omega_min_rad_s**2
         self.u_max = params.omega_max_rad_s**2
+        self.A_k, self.B_k = self.A.copy(), self.B.copy()  # the kernels' (writable) copies
         self.A.flags.writeable = False
         self.B.flags.writeable = False
         # Round-off tolerance per wrench axis for the saturation flags.
         w = params.weight_N
-        self._tol = 1e-7 * np.array([w, w * params.arm_length_m, w * params.arm_length_m, w * 0.05])
+        self.tol = 1e-7 * np.array([w, w * params.arm_length_m, w * params.arm_length_m, w * 0.05])
 
     @property
     def n_rotors(self) -> int:
@@ -121,30 +100,16 @@ class Mixer:
     def allocate(self, thrust_N: np.ndarray, torque_B_N_m: np.ndarray) -> Allocation:
         """Rotor speeds for collective thrust ``(N,)`` and body torque ``(N, 3)``, with desaturation."""
         T = np.asarray(thrust_N, dtype=np.float64).reshape(-1)
-        tau = np.asarray(torque_B_N_m, dtype=np.float64).reshape(-1, 3)
-        B = self.B
-        lo, hi = self.u_min, self.u_max
-        d_T = np.broadcast_to(B[:, 0], (T.shape[0], B.shape[0]))
-        d_rp = tau[:, 0:1] * B[None, :, 1] + tau[:, 1:2] * B[None, :, 2]
-        d_y = tau[:, 2:3] * B[None, :, 3]
-        u = T[:, None] * B[None, :, 0] + d_rp
-        inf = np.inf
-        # 1. roll/pitch/thrust: shift the collective (not below zero thrust), then scale roll/pitch, then shift again.
-        # (Skipped when nothing saturates: every gain would be zero.)
-        if np.any((u < lo) | (u > hi)):
-            u, g_T = _desaturate(u, d_T, lo, hi, -T, inf)
-            u, _ = _desaturate(u, d_rp, lo, hi, -1.0, 0.0)
-            u, _ = _desaturate(u, d_T, lo, hi, -(T + g_T), inf)
-        # 2. yaw last: scaled down (never reversed) to fit.
-        u = u + d_y
-        if np.any((u < lo) | (u > hi)):
-            u, _ = _desaturate(u, d_y, lo, hi, -1.0, 0.0)
-        # 3. round-off.
-        u = np.clip(u, lo, hi)
-        omega = np.sqrt(u)
-        w = u @ self.A.T
-        miss = np.concatenate([T[:, None], tau], axis=1) - w
-        return Allocation(omega_rad_s=omega, wrench=w, unachieved=miss, saturated=np.abs(miss) > self._tol)
+        n = T.shape[0]
+        request = np.empty((n, 4))
+        request[:, 0] = T
+        request[:, 1:] = np.asarray(torque_B_N_m, dtype=np.float64).reshape(n, 3)
+        omega = np.empty((n, self.n_rotors))
+        wrench = np.empty((n, 4))
+        miss = np.empty((n, 4))
+        sat = np.empty((n, 4), dtype=bool)
+        kn.mixer_kernel(request, self.A_k, self.B_k, self.u_min, self.u_max, self.tol, omega, wrench, miss, sat)
+        return Allocation(omega_rad_s=omega, wrench=wrench, unachieved=miss, saturated=sat)
 
     def omega_cmd(self, thrust_N: np.ndarray, torque_B_N_m: np.ndarray) -> np.ndarray:
         """Rotor speed commands (N, n_rotors) in [omega_min, omega_max] (see :meth:`allocate`)."""

@@ -25,7 +25,9 @@ and unaffected.
 
 Collision filter: deck ``contype=1, conaffinity=0``; feet ``contype=0, conaffinity=1``,
 so feet touch decks and nothing else touches anything. Rotor thrust, drag, wake and gusts
-are applied as external wrenches by the world (``xfrc_applied``).
+are applied by the world as the free joints' generalized forces (``qfrc_applied``: world
+force at the CoM, body-frame torque), which for these bodies (CoM at the body origin) is
+the wrench ``xfrc_applied`` would apply.
 """
 
 from __future__ import annotations

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.config import INCH_M, RigidConfig, VehicleConfig
 
 __all__ = [
@@ -274,7 +275,7 @@ def child_params(rigid: RigidConfig) -> VehicleParams:
     )
 
 
-# --------------------------------------------------------------------------- per-step physics (batched)
+# --------------------------------------------------------------------------- per-step physics (batched; numba kernels)
 
 
 def motor_lag_step(
@@ -284,10 +285,12 @@ def motor_lag_step(
 
     The command is clipped to ``[omega_min, omega_max]`` first. Shapes ``(N, n_rotors)``.
     """
-    cmd = np.clip(omega_cmd_rad_s, params.omega_min_rad_s, params.omega_max_rad_s)
+    omega = kn.rows(omega_rad_s, -1, params.n_rotors)
+    cmd = kn.rows(omega_cmd_rad_s, omega.shape[0], params.n_rotors)
+    out = np.empty_like(omega)
     alpha = 1.0 - math.exp(-dt_s / params.motor_time_constant_s)
-    out: np.ndarray = omega_rad_s + alpha * (cmd - omega_rad_s)
-    return out
+    kn.motor_lag_kernel(omega, cmd, params.omega_min_rad_s, params.omega_max_rad_s, alpha, out)
+    return out.reshape(np.shape(omega_rad_s))
 
 
 def rotor_wrench_B(params: VehicleParams, omega_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -297,21 +300,17 @@ def rotor_wrench_B(params: VehicleParams, omega_rad_s: np.ndarray) -> tuple[np.n
     torque ``-spin k_m ω²`` about z_B. Rotor-inertia (gyroscopic, spin-up) torques are
     neglected.
     """
-    w2 = np.square(omega_rad_s)
-    thrust = params.k_f_N_per_rad2_s2 * w2  # (N, n)
-    pos = params.rotor_pos_B_m
-    n_batch = w2.shape[0]
-    force = np.zeros((n_batch, 3))
-    force[:, 2] = thrust.sum(axis=1)
-    torque = np.empty((n_batch, 3))
-    torque[:, 0] = thrust @ pos[:, 1]
-    torque[:, 1] = -(thrust @ pos[:, 0])
-    torque[:, 2] = -params.k_m_Nm_per_rad2_s2 * (w2 @ params.rotor_spin)
+    omega = kn.rows(omega_rad_s, -1, params.n_rotors)
+    force = np.empty((omega.shape[0], 3))
+    torque = np.empty((omega.shape[0], 3))
+    pos, spin = np.array(params.rotor_pos_B_m), np.array(params.rotor_spin)  # writable copies for the kernel
+    kn.rotor_wrench_kernel(omega, params.k_f_N_per_rad2_s2, params.k_m_Nm_per_rad2_s2, pos, spin, force, torque)
     return force, torque
 
 
 def drag_force_B(params: VehicleParams, v_air_B_m_s: np.ndarray) -> np.ndarray:
     """Body drag ``-(c_lin v + c_quad |v| v)`` per body axis, for the air-relative velocity in body axes."""
-    v = np.asarray(v_air_B_m_s, dtype=np.float64)
-    out: np.ndarray = -(params.drag_lin_B_n_s_m * v + params.drag_quad_B_n_s2_m2 * np.abs(v) * v)
-    return out
+    v = kn.rows(v_air_B_m_s, -1, 3)
+    out = np.empty_like(v)
+    kn.drag_kernel(v, np.concatenate([params.drag_lin_B_n_s_m, params.drag_quad_B_n_s2_m2]), out)
+    return out.reshape(np.shape(v_air_B_m_s))

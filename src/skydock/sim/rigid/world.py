@@ -22,45 +22,40 @@ height), so e = p_M - p_C is 0 when seated, as in the terminal simulator.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
 import numpy as np
 
 from skydock.config import SkydockConfig
-from skydock.disturbances import OUProcess, wake_force_n
+from skydock.disturbances import OUProcess
 from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher, component_rng
 from skydock.sim.recovery_loop import SENSOR_COMPONENTS, RecoveryLoop, StepResult, sample_scenarios
+from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.config import RigidConfig
 from skydock.sim.rigid.flight_control import CascadedController
 from skydock.sim.rigid.model import build_mjcf
-from skydock.sim.rigid.vehicles import carrier_params, child_params, drag_force_B, motor_lag_step, rotor_wrench_B
+from skydock.sim.rigid.rigid_body import quat_to_rotmat
+from skydock.sim.rigid.vehicles import VehicleParams, carrier_params, child_params
 from skydock.sim.rigid.world_config import RigidWorldConfig
+
+__all__ = ["COMPONENTS", "RigidRecoveryWorld", "quat_to_rotmat"]
 
 COMPONENTS = (*SENSOR_COMPONENTS, "gust", "carrier")
 
 
-def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
-    """(N, 4) wxyz unit quaternions -> (N, 3, 3) body-to-world rotations."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    R = np.empty((q.shape[0], 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - w * z)
-    R[:, 0, 2] = 2 * (x * z + w * y)
-    R[:, 1, 0] = 2 * (x * y + w * z)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - w * x)
-    R[:, 2, 0] = 2 * (x * z - w * y)
-    R[:, 2, 1] = 2 * (y * z + w * x)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
-
-
-def roll_pitch(R: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) -> (N, 2) roll and pitch (rad), ZYX convention."""
-    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
-    pitch = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
-    return np.stack([roll, pitch], axis=1)
+def _vehicle_vector(p: VehicleParams, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotor, motor and drag constants of one vehicle for :func:`kernels.world_physics_step`: (V, rotor_pos, spin)."""
+    V = np.zeros(kn.N_VEHICLE)
+    V[kn.V_K_F] = p.k_f_N_per_rad2_s2
+    V[kn.V_K_M] = p.k_m_Nm_per_rad2_s2
+    V[kn.V_OMEGA_MIN] = p.omega_min_rad_s
+    V[kn.V_OMEGA_MAX] = p.omega_max_rad_s
+    V[kn.V_LAG_ALPHA] = 1.0 - math.exp(-dt_s / p.motor_time_constant_s)
+    V[kn.V_DRAG_LIN : kn.V_DRAG_LIN + 3] = p.drag_lin_B_n_s_m
+    V[kn.V_DRAG_QUAD : kn.V_DRAG_QUAD + 3] = p.drag_quad_B_n_s2_m2
+    return V, np.array(p.rotor_pos_B_m), np.array(p.rotor_spin)
 
 
 def _rigid_sections(cfg: SkydockConfig) -> tuple[RigidConfig, RigidWorldConfig]:
@@ -119,6 +114,19 @@ class RigidRecoveryWorld:
         self.extra_force_C = np.zeros((n_envs, 3))  # external test/scenario force on the child, world, N
         self.physics_steps = 0
         self.control_steps = 0
+        # constant arguments of the fused physics-step kernel
+        h = self.physics_dt
+        wake = self.cfg.disturbances.wake
+        self._kernel_M = (*self.ctrl_M.kernel_args(h), *_vehicle_vector(self.pM, h))
+        self._kernel_C = (*self.ctrl_C.kernel_args(h), *_vehicle_vector(self.pC, h))
+        self._kernel_geometry = (
+            float(self.pM.deck_height_m),
+            float(self.seat),
+            2.0 * wake.sigma_r_m**2,
+            float(wake.h0_m),
+            float(wake.lateral_fraction),
+            wake.direction == "down",
+        )
         self.seed(seed)
 
     # ------------------------------------------------------------------ MuJoCo views
@@ -128,7 +136,10 @@ class RigidRecoveryWorld:
         assert m.nq == 14 * n and m.nv == 12 * n, "one free carrier and one free child per environment"
         self.qpos = d.qpos.reshape(n, 2, 7)  # [pos(3), quat wxyz(4)] of carrier (0) and child (1)
         self.qvel = d.qvel.reshape(n, 2, 6)  # [lin vel world(3), ang vel body(3)]
-        self.xfrc = d.xfrc_applied[1:].reshape(n, 2, 6)  # [force world(3), torque world(3)] at the CoM
+        # Rotor, drag, wake and external wrenches go in as the free joints' generalized forces
+        # [force world(3) at the CoM, torque body(3)]: the same as xfrc_applied for these bodies (CoM at the
+        # origin, free-joint angular DOFs in the body frame), without MuJoCo's per-body Jacobian products.
+        self.qfrc = d.qfrc_applied.reshape(n, 2, 6)
         side = int(np.ceil(np.sqrt(n)))
         i = np.arange(n)
         self.origin = np.stack(
@@ -230,22 +241,31 @@ class RigidRecoveryWorld:
     # ------------------------------------------------------------------ state
 
     def _true_state(self) -> dict[str, np.ndarray]:
-        """Per-pair states in the pair's own frame (deck centre and landing-gear point)."""
-        qM, qC = self.qpos[:, 0], self.qpos[:, 1]
-        R_M = quat_to_rotmat(qM[:, 3:])
-        R_C = quat_to_rotmat(qC[:, 3:])
-        deck = qM[:, :3] + R_M @ self.deck_B - self.origin
-        gear = qC[:, :3] - self.origin - np.array([0.0, 0.0, self.seat])
-        return {
-            "p_M": deck,
-            "v_M": self.qvel[:, 0, :3].copy(),
-            "p_C": gear,
-            "v_C": self.qvel[:, 1, :3].copy(),
-            "tilt": roll_pitch(R_M),
-            "cam_axis": -R_C[:, :, 2],
-            "R_M": R_M,
-            "R_C": R_C,
-        }
+        """Per-pair states in the pair's own frame (deck centre and landing-gear point), see ``kernels.true_state_kernel``.
+
+        ``tilt`` is the carrier's (roll, pitch) (ZYX), ``cam_axis`` the child's body -z axis.
+        """
+        n = self.n
+        out = {k: np.empty((n, 3)) for k in ("p_M", "v_M", "p_C", "v_C", "cam_axis")}
+        out["tilt"] = np.empty((n, 2))
+        out["R_M"] = np.empty((n, 3, 3))
+        out["R_C"] = np.empty((n, 3, 3))
+        kn.true_state_kernel(
+            self.qpos,
+            self.qvel,
+            self.origin,
+            float(self.pM.deck_height_m),
+            float(self.seat),
+            out["p_M"],
+            out["v_M"],
+            out["p_C"],
+            out["v_C"],
+            out["tilt"],
+            out["cam_axis"],
+            out["R_M"],
+            out["R_C"],
+        )
+        return out
 
     # ------------------------------------------------------------------ step
 
@@ -276,30 +296,34 @@ class RigidRecoveryWorld:
         return res
 
     def _physics_step(self, v_ref_C: np.ndarray, f_gust_C: np.ndarray, f_gust_M: np.ndarray) -> None:
-        h = self.physics_dt
-        qM, qC = self.qpos[:, 0], self.qpos[:, 1]
-        vM, vC = self.qvel[:, 0], self.qvel[:, 1]
-        self.p_ref_M += self.v_M0 * h
-        cmd_M = self.ctrl_M.update(qM[:, :3], vM[:, :3], qM[:, 3:], vM[:, 3:], self.v_M0, 0.0, h, p_ref_W=self.p_ref_M)
-        cmd_C = self.ctrl_C.update(qC[:, :3], vC[:, :3], qC[:, 3:], vC[:, 3:], v_ref_C, 0.0, h)
-        cmd_C[~self.child_armed] = 0.0
-        self.omega_M = motor_lag_step(self.omega_M, cmd_M, self.pM, h)
-        self.omega_C = motor_lag_step(self.omega_C, cmd_C, self.pC, h)
-        R_M = quat_to_rotmat(qM[:, 3:])
-        R_C = quat_to_rotmat(qC[:, 3:])
-        fM_B, tM_B = rotor_wrench_B(self.pM, self.omega_M)
-        fC_B, tC_B = rotor_wrench_B(self.pC, self.omega_C)
-        fM_B += drag_force_B(self.pM, np.einsum("nji,nj->ni", R_M, vM[:, :3]))
-        fC_B += drag_force_B(self.pC, np.einsum("nji,nj->ni", R_C, vC[:, :3]))
-        # wake of the carrier on the child, from the pair's geometry
-        deck = qM[:, :3] + R_M @ self.deck_B
-        gear = qC[:, :3] - np.array([0.0, 0.0, self.seat])
-        e = deck - gear
-        f_wake = wake_force_n(e[:, :2], -e[:, 2], self.k_dw, self.cfg.disturbances.wake)
-        self.xfrc[:, 0, :3] = np.einsum("nij,nj->ni", R_M, fM_B) + f_gust_M + self.trim_force_M
-        self.xfrc[:, 0, 3:] = np.einsum("nij,nj->ni", R_M, tM_B)
-        self.xfrc[:, 1, :3] = np.einsum("nij,nj->ni", R_C, fC_B) + f_gust_C + f_wake + self.extra_force_C
-        self.xfrc[:, 1, 3:] = np.einsum("nij,nj->ni", R_C, tC_B)
+        """Controllers, motors, rotor wrench, drag, wake and external forces of every pair (one kernel), then mj_step.
+
+        The carrier holds ``p_ref_M`` (advanced with the deck velocity ``v_M0``), the child
+        tracks ``v_ref_C``; see :func:`skydock.sim.rigid.kernels.world_physics_step`.
+        """
+        n = self.n
+        kn.world_physics_step(
+            self.qpos,
+            self.qvel,
+            self.qfrc,
+            self.physics_dt,
+            *self._kernel_M,
+            self.omega_M,
+            *self._kernel_C,
+            self.omega_C,
+            kn.rows(self.v_M0, n, 3),
+            self.p_ref_M,
+            kn.rows(v_ref_C, n, 3),
+            self.child_armed,
+            kn.rows(f_gust_M, n, 3),
+            kn.rows(self.trim_force_M, n, 3),
+            kn.rows(f_gust_C, n, 3),
+            kn.rows(self.extra_force_C, n, 3),
+            kn.rows(self.k_dw, n),
+            *self._kernel_geometry,
+        )
+        self.ctrl_M.updates += 1
+        self.ctrl_C.updates += 1
         mujoco.mj_step(self.model, self.data)
         self.physics_steps += 1
 
