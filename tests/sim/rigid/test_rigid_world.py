@@ -10,6 +10,7 @@ from skydock.config import SkydockConfig
 from skydock.controllers import TeacherController
 from skydock.sim.outcomes import Outcome
 from skydock.sim.recovery_loop import EPISODE_FIELDS, REWARD_TERMS
+from skydock.sim.rigid.contacts import CONTACT_EPISODE_FIELDS
 from skydock.sim.rigid.world import RigidRecoveryWorld, quat_to_rotmat
 
 
@@ -93,7 +94,7 @@ def test_episode_reports_the_terminal_simulators_fields() -> None:
             break
     assert w.ended.all()
     table = {k: np.concatenate(v) for k, v in episodes.items()}
-    assert set(table) == set(EPISODE_FIELDS)
+    assert set(table) == set(EPISODE_FIELDS) | set(CONTACT_EPISODE_FIELDS)  # plus the contact outcomes
     assert set(table["outcome"].astype(int)) <= {int(o) for o in Outcome if o != Outcome.RUNNING}
     assert (table["outcome"] == Outcome.SUCCESS).sum() >= 3  # easy episodes: the teacher docks
     assert w.captured()[table["outcome"] == Outcome.SUCCESS].all() if len(table["outcome"]) == 4 else True
@@ -144,3 +145,23 @@ def test_generalized_forces_equal_the_body_wrench() -> None:
     d.qfrc_applied[:] = 0.0
     mujoco.mj_forward(m, d)
     np.testing.assert_allclose(d.qacc, qacc, rtol=1e-12, atol=1e-12 * np.abs(qacc).max())
+
+
+def test_hard_touchdown_is_reported_as_a_contact_outcome() -> None:
+    """A child driven down onto the deck at 1 m/s with the gate off lands hard: crash and contact_hard."""
+    from skydock.config import with_overrides
+
+    cfg = with_overrides(SkydockConfig(), {"rigid_world.gate_enabled": False})
+    w = RigidRecoveryWorld(1, cfg, seed=0, difficulty=0.0)
+    w.seat_child(np.arange(1))
+    w.qpos[0, 1, 2] += 1.0
+    w.qvel[0, 1, 2] = -1.2
+    w.k_dw[:] = 0.0
+    outcome, fields = None, {}
+    for _ in range(40):
+        res = w.step(np.array([[0.0, 0.0, -1.0]]))
+        if res.done_rows.size:
+            outcome, fields = int(res.episodes["outcome"][0]), res.episodes
+            break
+    assert outcome == Outcome.CRASH
+    assert fields["contact_hard"][0] == 1.0 and fields["impact_speed_m_s"][0] > 0.35

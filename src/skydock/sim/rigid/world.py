@@ -34,6 +34,7 @@ from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher, component_rng
 from skydock.sim.recovery_loop import SENSOR_COMPONENTS, RecoveryLoop, StepResult, sample_scenarios
 from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.config import RigidConfig
+from skydock.sim.rigid.contacts import ContactMonitor
 from skydock.sim.rigid.flight_control import CascadedController
 from skydock.sim.rigid.model import build_mjcf
 from skydock.sim.rigid.rigid_body import quat_to_rotmat
@@ -64,6 +65,12 @@ def _rigid_sections(cfg: SkydockConfig) -> tuple[RigidConfig, RigidWorldConfig]:
     return (rigid if isinstance(rigid, RigidConfig) else RigidConfig()), (
         world if isinstance(world, RigidWorldConfig) else RigidWorldConfig()
     )
+
+
+def _z_axis(q: np.ndarray) -> np.ndarray:
+    """(N, 4) wxyz quaternions -> (N, 3) body z axes in the world."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
 
 
 class RigidRecoveryWorld:
@@ -112,6 +119,8 @@ class RigidRecoveryWorld:
         self.trim_force_M = np.zeros((n_envs, 3))
         self.child_armed = np.ones(n_envs, dtype=bool)  # disarmed: rotors at idle (carried, powered down)
         self.extra_force_C = np.zeros((n_envs, 3))  # external test/scenario force on the child, world, N
+        self.contacts = ContactMonitor(self.model, n_envs, self.cfg.success.vertical_speed_max_m_s)
+        self._bad_qacc = 0
         self.physics_steps = 0
         self.control_steps = 0
         # constant arguments of the fused physics-step kernel
@@ -206,6 +215,7 @@ class RigidRecoveryWorld:
         if k == 0:
             return
         sc = sample_scenarios(self.rng, k, self.cfg, self.difficulty)
+        self.contacts.reset(idx)
         g = 9.80665
         # carrier: hovering at its grid cell, moving with the deck velocity; the sampled trim
         # tilt is produced by a steady force (wind on the large airframe) it must lean into
@@ -284,9 +294,15 @@ class RigidRecoveryWorld:
             self._physics_step(v_ref_C, f_gust_C, f_gust_M)
         self.control_steps += 1
         st = self._true_state()
+        bad = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        if bad != self._bad_qacc:  # MuJoCo reset the whole model: every running episode is lost
+            self._bad_qacc = bad
+            st["p_C"] = np.full_like(st["p_C"], np.nan)
         res, success = self.loop.observe(
             a, st["p_C"], st["v_C"], st["p_M"], st["v_M"], st["tilt"], sensor_noise, st["cam_axis"]
         )
+        if res.done_rows.size:
+            res.episodes.update(self.contacts.episode_fields(res.done_rows))
         if self.world.weld_on_capture and success.any():
             self._weld(np.flatnonzero(success))
         if res.done_rows.size and self.auto_reset:
@@ -326,6 +342,16 @@ class RigidRecoveryWorld:
         self.ctrl_C.updates += 1
         mujoco.mj_step(self.model, self.data)
         self.physics_steps += 1
+        if self.data.ncon or self.contacts.touched.any():  # contacts happen only near touchdown
+            q = self.qpos
+            self.contacts.update(
+                self.data,
+                self.qvel[:, 1, 2] - self.qvel[:, 0, 2],
+                _z_axis(q[:, 1, 3:]),
+                _z_axis(q[:, 0, 3:]),
+                self.data.eq_active[self.eq_ids].astype(bool),
+                self.physics_dt,
+            )
 
     def seat_child(self, rows: np.ndarray) -> None:
         """Place the child of ``rows`` seated on the centre of its deck, at rest relative to the carrier."""
