@@ -92,11 +92,21 @@ def rigid_throughput(n_envs: int, cfg: SkydockConfig, seconds: float = 2.0) -> d
     full = steps * n_envs / (time.perf_counter() - t0)
     m, d = world.model, world.data
     per_control = cfg.timing.control_dt_s / cfg.timing.physics_dt_s
-    k, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds / 2:
-        mujoco.mj_step(m, d)
-        k += 1
-    raw = k / (time.perf_counter() - t0) / per_control * n_envs
+    # Raw stepping of the same model in the world's own state (contacts included): without
+    # the controllers the held forces would make it diverge, so the state is restored every
+    # 25 steps (0.1 s) and only the mj_step calls are timed.
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    snapshot = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, snapshot, spec)
+    k, spent = 0, 0.0
+    while spent < seconds / 2:
+        mujoco.mj_setState(m, d, snapshot, spec)
+        t0 = time.perf_counter()
+        for _ in range(25):
+            mujoco.mj_step(m, d)
+        spent += time.perf_counter() - t0
+        k += 25
+    raw = k / spent / per_control * n_envs
     world.close()
     return {
         "n_envs": n_envs,
