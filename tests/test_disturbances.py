@@ -87,7 +87,7 @@ def test_wake_force_direction_and_lateral_fraction(
             cos = (f[0] * ex + f[1] * ey) / (lat * r)
             assert cos == pytest.approx(-1.0, abs=1e-9)
     else:
-        assert lat <= frac * s + 1e-300
+        assert lat <= frac * s * (1 + 1e-12) + 1e-300  # float rounding of the unit vector at tiny r
 
 
 def test_wake_force_default_direction_down_and_no_lateral_at_centre() -> None:

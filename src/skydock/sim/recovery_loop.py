@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from skydock.autonomy.action import action_to_relative_velocity, blend_lateral, velocity_reference
+from skydock.autonomy.action import blend_lateral, velocity_reference
 from skydock.autonomy.estimator import RelativeStateEstimator
 from skydock.autonomy.observation import OBS_DIM, build_observation
 from skydock.autonomy.safety_gate import SafetyGate, gate_conditions, supervise_vertical
@@ -197,6 +197,8 @@ class RecoveryLoop:
         self._run_boundary = np.zeros(n)
         self._err_avg = np.zeros(n)
         self._was_authorized = np.zeros(n, dtype=bool)
+        act = cfg.autonomy.action
+        self._action_scale = np.array([act.scale_xy_m_s, act.scale_xy_m_s, act.scale_z_m_s], dtype=F)
         self.gate = SafetyGate(n, cfg.autonomy.gate, self.dt)
         self.estimator = RelativeStateEstimator(
             n, cfg.autonomy.estimator, self.dt, cfg.sensors.marker.latency_max_steps, cfg.episode.tau_v_cap_s, F
@@ -278,8 +280,9 @@ class RecoveryLoop:
         """Normalised action (N, 3) -> (clipped action, child velocity reference (N, 3) world, m/s)."""
         c, n = self.cfg, self.n
         a = np.clip(np.asarray(action, dtype=self.dtype).reshape(n, 3), -1.0, 1.0)
-        a = np.nan_to_num(a)
-        v_cmd = action_to_relative_velocity(a, c.autonomy.action)
+        if not np.isfinite(a.sum()):  # rare: only then pay for the cleaning pass
+            a = np.nan_to_num(a, nan=0.0)
+        v_cmd = a * self._action_scale  # autonomy.action.action_to_relative_velocity, without its second clip
         if self.use_blend:
             v_cmd[:, :2] = blend_lateral(v_cmd[:, :2], self.e_hat[:, :2], c.autonomy.blend)
         if self.gate_enabled:
