@@ -163,6 +163,32 @@ def sample_scenarios(rng: dict[str, np.random.Generator], k: int, cfg: SkydockCo
     )
 
 
+class LoopViews:
+    """Read-only views of a world's :class:`RecoveryLoop` (``self.loop``), shared by every world."""
+
+    loop: RecoveryLoop
+
+    @property
+    def obs(self) -> np.ndarray:
+        return self.loop.obs
+
+    @property
+    def ended(self) -> np.ndarray:
+        return self.loop.ended
+
+    @property
+    def estimator(self) -> Any:
+        return self.loop.estimator
+
+    @property
+    def gate(self) -> Any:
+        return self.loop.gate
+
+    @property
+    def _stats(self) -> dict[str, np.ndarray]:
+        return self.loop.stats
+
+
 class RecoveryLoop:
     """Sensors, estimator, gate, command mapping, outcomes, reward and observation for N rows."""
 

@@ -35,6 +35,7 @@ from skydock.sim.recovery_loop import (
     EPISODE_FIELDS,
     REWARD_TERMS,
     SENSOR_COMPONENTS,
+    LoopViews,
     RecoveryLoop,
     StepResult,
     episode_streams,
@@ -48,7 +49,7 @@ __all__ = ["EPISODE_FIELDS", "REWARD_TERMS", "StepResult", "TerminalRecoverySim"
 COMPONENTS = (*SENSOR_COMPONENTS, "gust", "carrier")
 
 
-class TerminalRecoverySim:
+class TerminalRecoverySim(LoopViews):
     """N terminal-recovery environments stepped together.
 
     ``auto_reset``: rows that end are reset in the same step (their last observation is
@@ -141,28 +142,6 @@ class TerminalRecoverySim:
         else:
             self._reset_rows(np.arange(self.n))
         return self.obs.copy()
-
-    # ------------------------------------------------------------------ views of the loop
-
-    @property
-    def obs(self) -> np.ndarray:
-        return self.loop.obs
-
-    @property
-    def ended(self) -> np.ndarray:
-        return self.loop.ended
-
-    @property
-    def estimator(self) -> Any:
-        return self.loop.estimator
-
-    @property
-    def gate(self) -> Any:
-        return self.loop.gate
-
-    @property
-    def _stats(self) -> dict[str, np.ndarray]:
-        return self.loop.stats
 
     # ------------------------------------------------------------------ episodes
 

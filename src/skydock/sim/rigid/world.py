@@ -30,8 +30,15 @@ import numpy as np
 
 from skydock.config import SkydockConfig
 from skydock.disturbances import OUProcess
-from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher, component_rng
-from skydock.sim.recovery_loop import SENSOR_COMPONENTS, RecoveryLoop, StepResult, sample_scenarios
+from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher
+from skydock.sim.recovery_loop import (
+    SENSOR_COMPONENTS,
+    LoopViews,
+    RecoveryLoop,
+    StepResult,
+    episode_streams,
+    sample_scenarios,
+)
 from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.config import RigidConfig
 from skydock.sim.rigid.contacts import ContactMonitor
@@ -73,7 +80,7 @@ def _z_axis(q: np.ndarray) -> np.ndarray:
     return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
 
 
-class RigidRecoveryWorld:
+class RigidRecoveryWorld(LoopViews):
     """Batched terminal recovery in MuJoCo; same interface as :class:`TerminalRecoverySim`."""
 
     def __init__(
@@ -164,9 +171,7 @@ class RigidRecoveryWorld:
     def seed(self, seed: int) -> None:
         """Re-seed every component and reset all rows."""
         self._seed = int(seed)
-        names = ("initial", *COMPONENTS, *tuple(f"{c}/reset" for c in COMPONENTS))
-        rng = {name: component_rng(self._seed, name, self.seed_space) for name in names}
-        self.rng = rng
+        rng = self.rng = episode_streams(self._seed, self.seed_space, COMPONENTS)
         plan = [(rng["gust"], "normal", (2, self.n, 3)), *self.loop.attach_streams(rng)]
         self.noise = NoisePrefetcher(plan, self.dtype, threaded=False)
         self._reset_rows(np.arange(self.n))
@@ -183,22 +188,6 @@ class RigidRecoveryWorld:
         else:
             self._reset_rows(np.arange(self.n))
         return self.loop.obs.copy()
-
-    @property
-    def obs(self) -> np.ndarray:
-        return self.loop.obs
-
-    @property
-    def ended(self) -> np.ndarray:
-        return self.loop.ended
-
-    @property
-    def gate(self) -> Any:
-        return self.loop.gate
-
-    @property
-    def _stats(self) -> dict[str, np.ndarray]:
-        return self.loop.stats
 
     @property
     def p_M(self) -> np.ndarray:
