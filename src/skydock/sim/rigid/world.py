@@ -40,13 +40,11 @@ from skydock.sim.recovery_loop import (
     sample_scenarios,
 )
 from skydock.sim.rigid import kernels as kn
-from skydock.sim.rigid.config import RigidConfig
 from skydock.sim.rigid.contacts import ContactMonitor
 from skydock.sim.rigid.flight_control import CascadedController
 from skydock.sim.rigid.model import build_mjcf
 from skydock.sim.rigid.rigid_body import quat_to_rotmat
 from skydock.sim.rigid.vehicles import VehicleParams, carrier_params, child_params
-from skydock.sim.rigid.world_config import RigidWorldConfig
 
 __all__ = ["COMPONENTS", "RigidRecoveryWorld", "quat_to_rotmat"]
 
@@ -64,14 +62,6 @@ def _vehicle_vector(p: VehicleParams, dt_s: float) -> tuple[np.ndarray, np.ndarr
     V[kn.V_DRAG_LIN : kn.V_DRAG_LIN + 3] = p.drag_lin_B_n_s_m
     V[kn.V_DRAG_QUAD : kn.V_DRAG_QUAD + 3] = p.drag_quad_B_n_s2_m2
     return V, np.array(p.rotor_pos_B_m), np.array(p.rotor_spin)
-
-
-def _rigid_sections(cfg: SkydockConfig) -> tuple[RigidConfig, RigidWorldConfig]:
-    rigid = getattr(cfg, "rigid", None)
-    world = getattr(cfg, "rigid_world", None)
-    return (rigid if isinstance(rigid, RigidConfig) else RigidConfig()), (
-        world if isinstance(world, RigidWorldConfig) else RigidWorldConfig()
-    )
 
 
 def _z_axis(q: np.ndarray) -> np.ndarray:
@@ -97,7 +87,7 @@ class RigidRecoveryWorld(LoopViews):
             raise ValueError("n_envs must be >= 1")
         self.n = n_envs
         self.cfg = cfg if cfg is not None else SkydockConfig()
-        self.rigid, self.world = _rigid_sections(self.cfg)
+        self.rigid, self.world = self.cfg.rigid, self.cfg.rigid_world
         self.dt = self.cfg.timing.control_dt_s
         self.physics_dt = self.cfg.timing.physics_dt_s
         self.auto_reset = auto_reset
