@@ -13,6 +13,7 @@ Modules (imported on demand; importing this package loads neither pyulog nor mat
 * :mod:`skydock.fieldlog.analysis` -- the end-to-end pipeline and its run-folder outputs.
 * :mod:`skydock.fieldlog.summary` -- per-condition table over a folder of trials.
 * :mod:`skydock.fieldlog.synthetic` -- synthetic carrier/child log pairs with known ground truth.
+* :mod:`skydock.fieldlog.sim_logs` -- field-style logs of a simulated mission and its results from them.
 * :mod:`skydock.fieldlog.cli` -- ``skydock logs analyze`` and ``skydock logs summarize``.
 """
 

@@ -18,11 +18,15 @@ In both, ``time_utc_usec`` is the receiver's UTC time (0 while unknown), valid a
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
 
 Fields = Sequence[tuple[str, str]]
 
-# distance_sensor.orientation value of a downward-facing sensor (ROTATION_DOWNWARD_FACING).
+# distance_sensor.orientation of a downward- / upward-facing sensor (PX4 ROTATION_DOWNWARD_FACING / _UPWARD_FACING).
 ROTATION_DOWNWARD_FACING = 25
+ROTATION_UPWARD_FACING = 24
 
 GPS_LEGACY: Fields = (
     ("uint64_t", "timestamp"),
@@ -223,3 +227,30 @@ PRESETS: dict[str, Fields] = {
 }
 """Default field list per topic name (GNSS topics default to the legacy layout; pass
 ``GPS_V115`` explicitly for the v1.15+ layout)."""
+
+GPS_LAYOUTS: dict[str, Fields] = {"legacy": GPS_LEGACY, "v115": GPS_V115}
+"""GNSS field list per layout name (``"legacy"``: PX4 <= v1.14; ``"v115"``: PX4 v1.15+)."""
+
+
+def gps_position_columns(
+    layout: str, lat_deg: Any, lon_deg: Any, alt_ellipsoid_m: Any, alt_msl_m: Any
+) -> tuple[Fields, dict[str, np.ndarray]]:
+    """Field list and position columns of a GNSS topic in ``layout`` (see :data:`GPS_LAYOUTS`).
+
+    Inputs in degrees and metres (WGS-84; ellipsoidal and MSL height); the legacy layout is
+    rounded to int32 1e-7 deg and mm.
+    """
+    if layout not in GPS_LAYOUTS:
+        raise ValueError(f"unknown GNSS layout {layout!r}; expected one of {', '.join(GPS_LAYOUTS)}")
+    lat, lon = np.asarray(lat_deg, dtype=np.float64), np.asarray(lon_deg, dtype=np.float64)
+    h_e, h_msl = np.asarray(alt_ellipsoid_m, dtype=np.float64), np.asarray(alt_msl_m, dtype=np.float64)
+    if layout == "v115":
+        cols = {"latitude_deg": lat, "longitude_deg": lon, "altitude_ellipsoid_m": h_e, "altitude_msl_m": h_msl}
+    else:
+        cols = {
+            "lat": np.round(lat * 1e7).astype(np.int64),
+            "lon": np.round(lon * 1e7).astype(np.int64),
+            "alt": np.round(h_msl * 1e3).astype(np.int64),
+            "alt_ellipsoid": np.round(h_e * 1e3).astype(np.int64),
+        }
+    return GPS_LAYOUTS[layout], cols

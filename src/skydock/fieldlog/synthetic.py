@@ -508,23 +508,11 @@ def _write_vehicle(
         "vel_d_m_s": at(truth.vd, tau),
         "vel_ned_valid": 1,
     }
+    gps_fields, pos = px4_topics.gps_position_columns(gps_layout, lat, lon, h, np.where(nofix, 0.0, h - tr.geoid_m))
+    w.add_topic(gps_topic, gps_fields)
+    cols.update(pos)
     if gps_layout == "v115":
-        w.add_topic(gps_topic, px4_topics.GPS_V115)
-        cols.update(
-            latitude_deg=lat,
-            longitude_deg=lon,
-            altitude_ellipsoid_m=h,
-            altitude_msl_m=np.where(nofix, 0.0, h - tr.geoid_m),
-            timestamp_sample=ts,
-        )
-    else:
-        w.add_topic(gps_topic, px4_topics.GPS_LEGACY)
-        cols.update(
-            lat=np.round(lat * 1e7).astype(np.int64),
-            lon=np.round(lon * 1e7).astype(np.int64),
-            alt=np.round(np.where(nofix, 0.0, h - tr.geoid_m) * 1e3).astype(np.int64),
-            alt_ellipsoid=np.round(h * 1e3).astype(np.int64),
-        )
+        cols["timestamp_sample"] = ts
     put(gps_topic, cols)
     # land detector and log strings
     tau, ts = stamps(1.0)
