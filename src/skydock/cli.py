@@ -21,6 +21,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "skydock.commands.core",
     "skydock.commands.learning",
     "skydock.commands.evaluate",
+    "skydock.commands.mission",
+    "skydock.commands.render",
     "skydock.fieldlog.cli",
 )
 

@@ -36,6 +36,7 @@ from skydock.config_base import (
 from skydock.errors import ConfigError
 from skydock.evaluation.failure_classes import FailureClassConfig
 from skydock.fieldlog.config import FieldLogConfig
+from skydock.mission.config import MissionConfig
 from skydock.sim.rigid.config import RigidConfig
 from skydock.sim.rigid.world_config import RigidWorldConfig
 
@@ -576,11 +577,20 @@ class GateConfig:
         doc="Gap above the deck below which descent needs gate authorisation; above it the child may descend freely to it.",
     )
     approach_gain_1_s: float = param(
-        1.5,
+        0.75,
         unit="1/s",
         lo=0.0,
         hi=20.0,
-        doc="Above the gate height while closed, descent is limited to this gain times the gap to the gate height.",
+        doc="Above the gate height while closed, descent is limited to this gain times the gap to the hold height. "
+        "0.75/s <= 1/(4 tau) for the slowest velocity response (tau = 0.32 s): the approach does not overshoot.",
+    )
+    hold_margin_m: float = param(
+        0.05,
+        unit="m",
+        lo=0.0,
+        hi=1.0,
+        doc="While the gate is closed the child settles this far above the gate height (margin for the height "
+        "estimate's error and the velocity loop's overshoot), so it never crosses the gate height unauthorised.",
     )
 
 
@@ -846,6 +856,7 @@ class SkydockConfig:
     fieldlog: FieldLogConfig = section(FieldLogConfig)
     rigid: RigidConfig = section(RigidConfig)
     rigid_world: RigidWorldConfig = section(RigidWorldConfig)
+    mission: MissionConfig = section(MissionConfig)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -271,8 +271,8 @@ def test_never_authorised_unless_paper_inequalities_held_for_dwell(data: tuple[n
 @settings(max_examples=200, deadline=None)
 @given(cmd=st.floats(-3, 3), gap=st.floats(-0.5, 6.0), authorized=st.booleans())
 def test_supervise_vertical_pointwise(cmd: float, gap: float, authorized: bool) -> None:
-    """Authorised: untouched. Not: never more descent than commanded, no descent below the gate height,
-    and above it no command that would cross the gate height within one control period."""
+    """Authorised: untouched. Not: never more descent than commanded, no descent below the hold height
+    (gate height + hold margin), and above it no command that would cross it within one control period."""
     cfg = GateConfig()
     out = float(supervise_vertical(np.array([cmd]), np.array([gap]), np.array([authorized]), cfg)[0])
     if authorized:
@@ -281,12 +281,13 @@ def test_supervise_vertical_pointwise(cmd: float, gap: float, authorized: bool) 
     assert out >= cmd
     if cmd >= 0.0:
         assert out == cmd
-    if gap <= cfg.gate_height_m:
+    hold = cfg.gate_height_m + cfg.hold_margin_m  # a closed gate holds the child this high
+    if gap <= hold:
         assert out >= 0.0
         assert out == max(cmd, 0.0)
     else:
-        assert gap + out * DT >= cfg.gate_height_m - 1e-12
-        assert out == max(cmd, -cfg.approach_gain_1_s * (gap - cfg.gate_height_m))
+        assert gap + out * DT >= hold - 1e-12
+        assert out == max(cmd, -cfg.approach_gain_1_s * (gap - hold))
 
 
 @settings(max_examples=200, deadline=None)
@@ -308,9 +309,12 @@ def test_unauthorised_child_never_descends_below_gate_height(gap0: float, cmds: 
 
 def test_supervise_vertical_batched_and_uses_config() -> None:
     """Rows are supervised independently; the gate height and approach gain come from GateConfig."""
-    cfg = dataclasses.replace(GateConfig(), gate_height_m=1.0, approach_gain_1_s=2.0)
+    cfg = dataclasses.replace(GateConfig(), gate_height_m=1.0, approach_gain_1_s=2.0, hold_margin_m=0.0)
     cmd = np.array([-1.0, -1.0, -1.0, -1.0, 0.4])
     gap = np.array([0.5, 1.0, 1.2, 3.0, 0.2])
     auth = np.array([False, False, False, False, False])
     np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg), [0.0, 0.0, -0.4, -1.0, 0.4], atol=1e-15)
     np.testing.assert_array_equal(supervise_vertical(cmd, gap, ~auth, cfg), cmd)
+    # the hold margin raises the height a closed gate settles at
+    cfg_m = dataclasses.replace(cfg, hold_margin_m=0.1)
+    np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg_m), [0.0, 0.0, -0.2, -1.0, 0.4], atol=1e-15)

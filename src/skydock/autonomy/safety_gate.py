@@ -81,9 +81,9 @@ def supervise_vertical(
     """Apply the gate to the commanded relative vertical velocity (m/s, up positive).
 
     Without authorisation: below the gate height no descent at all (hold); above it,
-    descent is limited to ``approach_gain * (gap - gate_height)`` so the child settles
-    at the gate height instead of crossing it.
+    descent is limited to ``approach_gain * (gap - gate_height - hold_margin)`` so the
+    child settles ``hold_margin`` above the gate height instead of crossing it.
     """
-    above = gap_hat_m - cfg.gate_height_m
+    above = gap_hat_m - (cfg.gate_height_m + cfg.hold_margin_m)
     floor = np.minimum(-cfg.approach_gain_1_s * above, 0.0)
     return np.where(authorized, v_rel_z_cmd_m_s, np.maximum(v_rel_z_cmd_m_s, floor))

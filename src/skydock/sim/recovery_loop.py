@@ -71,6 +71,24 @@ EPISODE_FIELDS: tuple[str, ...] = (
 )
 
 
+def capture_envelope(
+    r_m: np.ndarray, gap_m: np.ndarray, v_xy_m_s: np.ndarray, v_z_m_s: np.ndarray, *, cfg: SkydockConfig
+) -> np.ndarray:
+    """(N,) bool: a capture (the paper's success): seated corridor reached on the deck inside the envelope.
+
+    ``r_m`` planar offset from the deck centre, ``gap_m`` height of the landing gear above the
+    deck, ``v_*`` the child's velocity relative to the deck (true state).
+    """
+    sc = cfg.success
+    return (
+        (gap_m <= sc.seated_corridor_m)
+        & (r_m < 0.5 * cfg.vehicles.deck_diameter_m)
+        & (r_m < sc.planar_radius_max_m)
+        & (v_xy_m_s < sc.planar_speed_max_m_s)
+        & (np.abs(v_z_m_s) < sc.vertical_speed_max_m_s)
+    )
+
+
 def episode_streams(seed: int, seed_space: int, components: tuple[str, ...]) -> dict[str, np.random.Generator]:
     """``initial`` plus a per-step and a ``/reset`` generator for each component."""
     names = ("initial", *components, *(f"{c}/reset" for c in components))
@@ -347,10 +365,7 @@ class RecoveryLoop:
         sc = c.success
         running = ~self.ended
         on_deck = r < 0.5 * c.vehicles.deck_diameter_m
-        envelope = (
-            (r < sc.planar_radius_max_m) & (vxy < sc.planar_speed_max_m_s) & (np.abs(vz) < sc.vertical_speed_max_m_s)
-        )
-        success = running & (gap <= sc.seated_corridor_m) & on_deck & envelope
+        success = running & capture_envelope(r, gap, vxy, vz, cfg=c)
         crash = running & ~success & (gap <= 0.0) & on_deck
         left = running & ~success & (((gap < 0.0) & ~on_deck) | (r > sc.abort_radius_m) | (gap > sc.abort_height_m))
         finite = np.isfinite(r + gap + vxy + vz)  # NaN/inf in any child state propagate here

@@ -85,6 +85,7 @@ def _pair_xml(
     child: VehicleParams,
     g: RigidWorldConfig,
     visuals: bool,
+    ground_contact: bool = False,
 ) -> str:
     x0, y0, z0 = origin
     deck_top = carrier.deck_height_m
@@ -106,6 +107,22 @@ def _pair_xml(
         for sx, sy in corners
         if visuals
     )
+    gear = ""
+    if ground_contact:  # carrier landing gear: feet that touch only the ground (the mission world)
+        gear = "\n      ".join(
+            f'<geom name="gear{i}_{k}" type="sphere" size="0.02" '
+            f'pos="{_f(sx * g.carrier_gear_offset_m)} {_f(sy * g.carrier_gear_offset_m)} {_f(-g.carrier_gear_height_m)}" '
+            f'contype="0" conaffinity="2" condim="3" friction="1 0.01 0.001" solref="0.02 1" mass="0" '
+            f'rgba="0.1 0.1 0.1 1"/>'
+            for k, (sx, sy) in enumerate(corners)
+        )
+        if visuals:
+            gear += "\n      " + "\n      ".join(
+                f'<geom type="capsule" fromto="0 0 0 {_f(sx * g.carrier_gear_offset_m)} '
+                f'{_f(sy * g.carrier_gear_offset_m)} {_f(-g.carrier_gear_height_m)}" size="0.01" '
+                f'contype="0" conaffinity="0" mass="0" rgba="0.2 0.2 0.2 1" group="1"/>'
+                for sx, sy in corners
+            )
     deck_visuals = (
         f"""<geom name="deck_plate{i}" type="cylinder" pos="0 0 {_f(deck_top - g.deck_plate_half_m)}"
             size="{_f(deck_r)} {_f(g.deck_plate_half_m)}" contype="0" conaffinity="0" mass="0" rgba="0.85 0.85 0.85 1"/>
@@ -123,6 +140,7 @@ def _pair_xml(
             size="{_f(deck_r)} {_f(g.deck_collision_half_m)}" contype="1" conaffinity="0" condim="3"
             friction="{friction}" solref="{solref}" mass="0" rgba="0.85 0.85 0.85 0" group="3"/>
       {deck_visuals}
+      {gear}
       <site name="carrier_range{i}" pos="0 0 {_f(deck_top)}" size="0.01"/>
     </body>
     <body name="child{i}" pos="{_f(x0)} {_f(y0)} {_f(child_z)}">
@@ -144,21 +162,29 @@ def build_mjcf(
     physics_dt_s: float = 0.004,
     *,
     visuals: bool = True,
+    ground_contact: bool = False,
+    spacing_m: float | None = None,
+    altitude_m: float | None = None,
 ) -> str:
     """MJCF text for ``n_envs`` pairs (carrier CoM at ``world.altitude_m``, child 1 m above its seat).
 
     ``visuals=False`` omits the non-colliding, massless visual geoms (same dynamics, cheaper ``mj_step``).
+    ``ground_contact=True`` (the mission world) gives the carrier landing-gear feet and makes the ground
+    plane collide with them (``contype=2``; gear ``conaffinity=2``; the child's feet still touch only decks).
+    ``spacing_m`` / ``altitude_m`` override the world config's grid spacing and carrier start altitude.
     """
     g = world or RigidWorldConfig()
+    spacing = g.spacing_m if spacing_m is None else spacing_m
+    alt = g.altitude_m if altitude_m is None else altitude_m
     side = int(np.ceil(np.sqrt(n_envs)))
     pairs = "".join(
-        _pair_xml(i, (g.spacing_m * (i % side), g.spacing_m * (i // side), g.altitude_m), carrier, child, g, visuals)
+        _pair_xml(i, (spacing * (i % side), spacing * (i // side), alt), carrier, child, g, visuals, ground_contact)
         for i in range(n_envs)
     )
     welds = "\n    ".join(
         f'<weld name="capture{i}" body1="carrier{i}" body2="child{i}" active="false"/>' for i in range(n_envs)
     )
-    extent = g.spacing_m * side
+    extent = spacing * side
     return f"""<mujoco model="skydock_pairs">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="{g.integrator}">
@@ -173,7 +199,7 @@ def build_mjcf(
   </asset>
   <worldbody>
     <light pos="0 0 50" dir="0 0 -1" directional="true"/>
-    <geom name="ground" type="plane" pos="0 0 0" size="{_f(extent + 50)} {_f(extent + 50)} 0.1" material="ground" contype="0" conaffinity="0"/>
+    <geom name="ground" type="plane" pos="0 0 0" size="{_f(extent + 50)} {_f(extent + 50)} 0.1" material="ground" contype="{2 if ground_contact else 0}" conaffinity="0"/>
     {pairs}
   </worldbody>
   <equality>

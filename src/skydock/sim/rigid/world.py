@@ -95,7 +95,15 @@ class RigidRecoveryWorld(LoopViews):
         self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
         self.dtype: Any = np.float64
         self.pM, self.pC = carrier_params(self.rigid), child_params(self.rigid)
-        xml = build_mjcf(n_envs, self.pM, self.pC, self.world, self.physics_dt, visuals=self.world.visual_geoms)
+        xml = build_mjcf(
+            n_envs,
+            self.pM,
+            self.pC,
+            self.world,
+            self.physics_dt,
+            visuals=self.world.visual_geoms,
+            **self._mjcf_options(),
+        )
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self._views()
@@ -137,6 +145,18 @@ class RigidRecoveryWorld(LoopViews):
 
     # ------------------------------------------------------------------ MuJoCo views
 
+    def _mjcf_options(self) -> dict[str, Any]:
+        """Extra :func:`build_mjcf` keywords of a derived world (layout, ground contact)."""
+        return {}
+
+    def _grid_origin(self) -> np.ndarray:
+        """(N, 3) origin of each pair's frame in the model (where its carrier starts)."""
+        n = self.n
+        side = int(np.ceil(np.sqrt(n)))
+        i = np.arange(n)
+        s = self.world.spacing_m
+        return np.stack([s * (i % side), s * (i // side), np.full(n, self.world.altitude_m)], axis=1)
+
     def _views(self) -> None:
         m, d, n = self.model, self.data, self.n
         assert m.nq == 14 * n and m.nv == 12 * n, "one free carrier and one free child per environment"
@@ -146,12 +166,7 @@ class RigidRecoveryWorld(LoopViews):
         # [force world(3) at the CoM, torque body(3)]: the same as xfrc_applied for these bodies (CoM at the
         # origin, free-joint angular DOFs in the body frame), without MuJoCo's per-body Jacobian products.
         self.qfrc = d.qfrc_applied.reshape(n, 2, 6)
-        side = int(np.ceil(np.sqrt(n)))
-        i = np.arange(n)
-        self.origin = np.stack(
-            [self.world.spacing_m * (i % side), self.world.spacing_m * (i // side), np.full(n, self.world.altitude_m)],
-            axis=1,
-        )
+        self.origin = self._grid_origin()
         self.deck_B = np.array([0.0, 0.0, self.pM.deck_height_m])
         self.seat = self.world.seated_com_height_m
         self.eq_ids = np.array([m.equality(f"capture{k}").id for k in range(n)])

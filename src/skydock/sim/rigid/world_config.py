@@ -18,6 +18,16 @@ class RigidWorldConfig:
     leg_length_m: float = param(
         0.14, unit="m", lo=0.01, hi=1.0, doc="Foot centre below the child's centre of mass (landing-gear height)."
     )
+    carrier_gear_height_m: float = param(
+        0.35,
+        unit="m",
+        lo=0.05,
+        hi=2.0,
+        doc="Carrier landing-gear feet below its centre of mass (mission world only: the stack rests on the ground).",
+    )
+    carrier_gear_offset_m: float = param(
+        0.3, unit="m", lo=0.05, hi=2.0, doc="Carrier landing-gear feet at +-this (x, y) in its frame."
+    )
     deck_plate_half_m: float = param(0.01, unit="m", lo=0.001, hi=0.1, doc="Half-thickness of the visible deck plate.")
     deck_collision_half_m: float = param(
         0.05,

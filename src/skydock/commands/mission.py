@@ -1,0 +1,75 @@
+"""``skydock mission``: randomised deploy–sortie–return–recover–descend missions in MuJoCo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from skydock.cli import add_config_arguments
+from skydock.config import load_config, to_toml
+from skydock.errors import SkydockError
+from skydock.mission.config import SCENARIOS
+from skydock.runio import prepare_run_dir, write_text_atomic
+
+
+def _mission(args: argparse.Namespace) -> int:
+    from skydock.controllers.registry import make_controller
+    from skydock.mission.campaign import InvariantViolationError, run_campaign
+
+    if args.trials < 1:
+        raise SkydockError(f"--trials must be >= 1, got {args.trials}")
+    cfg = load_config(args.config, args.overrides)
+    scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
+    for s in scenarios:
+        cfg.mission.scenario(s)
+    controller = make_controller(args.controller, cfg, args.policy)
+    out = prepare_run_dir(args.out, force=args.force)
+    write_text_atomic(out / "config.toml", to_toml(cfg))
+    broken: list[str] = []
+    summary: dict[str, Any] = {}
+    for s in scenarios:
+        sub = out / s if len(scenarios) > 1 else out
+        sub.mkdir(parents=True, exist_ok=True)
+        try:
+            m = run_campaign(
+                cfg, s, args.trials, args.seed, controller, sub, gps_layout=args.gps_layout,
+                keep_traces=args.keep_traces, progress=not args.quiet,
+            )  # fmt: skip
+        except InvariantViolationError as exc:
+            broken.append(str(exc))
+            m = json.loads((sub / "metrics.json").read_text())
+        lo, hi = m["success_ci95"]
+        print(
+            f"{s:12s} success {m['successes']}/{m['trials']} = {100 * m['success_rate']:.1f} % "
+            f"[{100 * lo:.1f}, {100 * hi:.1f}]  invariants {'ok' if m['invariants_ok'] else 'BROKEN'}  "
+            f"({m['meta']['wall_s']:.1f} s)"
+        )
+        summary[s] = {k: m[k] for k in ("trials", "successes", "success_rate", "success_ci95", "invariants_ok")}
+    if len(scenarios) > 1:
+        write_text_atomic(out / "metrics.json", json.dumps(summary, indent=2) + "\n")
+    print(f"wrote {out}")
+    if broken:
+        raise SkydockError("; ".join(broken))
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "mission",
+        help="run randomised full missions (deploy, sortie, return, recover, descend) in MuJoCo; "
+        "writes ULog files per vehicle and the paper's outdoor results table",
+    )
+    add_config_arguments(p)
+    p.add_argument("--scenario", choices=(*SCENARIOS, "all"), default="near", help="outdoor condition to simulate")
+    p.add_argument("--trials", type=int, default=100, help="number of randomised missions per scenario")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (evaluation seed space)")
+    p.add_argument("--controller", default="ppo", help="terminal controller: ppo (shipped policy), pd or teacher")
+    p.add_argument("--policy", type=Path, default=None, help="policy file for --controller ppo")
+    p.add_argument("--gps-layout", choices=("v115", "legacy"), default="v115", help="GNSS message layout of the logs")
+    p.add_argument("--keep-traces", action="store_true", help="also save each mission's trace (.npz, for render)")
+    p.add_argument("--out", type=Path, default=Path("runs/mission"), help="run folder")
+    p.add_argument("--force", action="store_true", help="overwrite results in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_mission)

@@ -1,0 +1,425 @@
+"""The full mission in the MuJoCo rigid-body world: N independent missions in one model.
+
+Each mission starts with the carrier resting on the ground on its landing gear and the
+child seated and latched on the deck. Every control step (50 ms) the world
+
+1. senses what the vehicles would: each vehicle's own RTK fix, the carrier -> child
+   broadcast and the child -> carrier state over the telemetry links (rate, latency,
+   loss, scripted outages), the child's downward and the carrier's upward range sensors
+   (ray casts against the deck disc, the child's underside disc and the ground plane,
+   with the range-sensor noise/dropout model);
+2. hands these measurements to the :class:`~skydock.autonomy.mission.MissionSupervisor`
+   (the autonomy stack; it never sees the true state);
+3. runs the terminal policy through the same :class:`~skydock.sim.recovery_loop.RecoveryLoop`
+   the policy was trained and evaluated in (estimator, observation, 85/15 blend, safety
+   gate) for the rows in the terminal phase, and the supervisor's velocity references for
+   the others;
+4. steps the PX4-like cascades of both vehicles and MuJoCo (12-13 physics steps of 4 ms),
+   the carrier tracking the supervisor's position reference, with wake, gusts and a
+   steady wind force;
+5. operates the deck latch: closed (weld on) while the supervisor allows a capture and
+   the child's true state is inside the capture envelope; opened on command;
+6. records a :class:`~skydock.mission.trace.MissionTrace` row per mission.
+
+Frames: each mission's frame is world ENU with its origin on the ground below the
+carrier's start (the model's grid cell at z = 0).
+
+Known simplification: inside the terminal phase the loop's estimator uses the carrier's
+RTK state directly (as in training), not the broadcast packets; the link's latency and
+loss act on the return, the hold and the verification (q_M).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from skydock.autonomy.mission import (
+    CHILD_IDLE,
+    CHILD_POLICY,
+    MissionCommands,
+    MissionGeometry,
+    MissionInputs,
+    MissionSupervisor,
+    Phase,
+)
+from skydock.config import SkydockConfig
+from skydock.controllers.base import Controller
+from skydock.mission.trace import MissionTrace, PhaseTransition, VehicleTrace
+from skydock.rng import SEED_SPACE_EVAL, component_rng
+from skydock.sensors import RangeSensor, RTKReceiver
+from skydock.sensors.telemetry import TelemetryLink
+from skydock.sim.recovery_loop import capture_envelope, sample_scenarios
+from skydock.sim.rigid.world import RigidRecoveryWorld
+
+FLAG_NAMES = ("gate_open", "q_child", "q_carrier", "q_dock", "link_up")
+TRIAL_UTC_SPACING_S = 600.0
+
+
+def _ray_plane(
+    origin: np.ndarray, direction: np.ndarray, centre: np.ndarray, normal: np.ndarray, radius: float | None
+) -> np.ndarray:
+    """Distance along unit rays (N, 3) to discs/planes (N, 3) through ``centre`` with ``normal``; NaN on a miss."""
+    denom = np.einsum("ij,ij->i", direction, normal)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.einsum("ij,ij->i", centre - origin, normal) / denom
+    ok = (np.abs(denom) > 1e-6) & (t >= 0.0)
+    if radius is not None:
+        hit = origin + t[:, None] * direction - centre
+        ok &= np.einsum("ij,ij->i", hit, hit) <= radius * radius
+    return np.where(ok, t, np.nan)
+
+
+class MissionWorld(RigidRecoveryWorld):
+    """Batched missions of one scenario; :meth:`run` simulates them to the end and returns their traces."""
+
+    def __init__(
+        self,
+        n_missions: int,
+        cfg: SkydockConfig,
+        scenario: str,
+        controller: Controller,
+        seed: int = 0,
+        seed_space: int = SEED_SPACE_EVAL,
+        first_trial: int = 0,
+    ) -> None:
+        self.mission = cfg.mission
+        self.mission.scenario(scenario)  # validates the name
+        self.scenario = scenario
+        self.controller = controller
+        self.first_trial = first_trial
+        super().__init__(
+            n_missions, cfg, seed=seed, seed_space=seed_space, difficulty=1.0, auto_reset=False, track_stats=False
+        )
+
+    # ------------------------------------------------------------------ layout
+
+    def _mjcf_options(self) -> dict[str, Any]:
+        return {"ground_contact": True, "spacing_m": self.mission.spacing_m, "altitude_m": self._rest_height()}
+
+    def _rest_height(self) -> float:
+        """Carrier CoM height above the ground when resting on its gear (gear feet are 2 cm spheres)."""
+        return self.mission.ground_altitude_m + self.world.carrier_gear_height_m + 0.02
+
+    def _grid_origin(self) -> np.ndarray:
+        o = super()._grid_origin()
+        side = int(np.ceil(np.sqrt(self.n)))
+        i = np.arange(self.n)
+        o[:, 0] = self.mission.spacing_m * (i % side)
+        o[:, 1] = self.mission.spacing_m * (i // side)
+        o[:, 2] = 0.0
+        return o
+
+    # ------------------------------------------------------------------ missions
+
+    def _reset_rows(self, idx: np.ndarray) -> None:
+        """Start missions in rows ``idx``: on the ground, the child seated and latched."""
+        if idx.shape[0] != self.n:
+            raise ValueError("missions start together: reset all rows")
+        n, cfg, m = self.n, self.cfg, self.mission
+        sc = sample_scenarios(self.rng, n, cfg, 1.0)  # wake gain, gust levels, steady wind (trim tilt)
+        g = 9.80665
+        self.k_dw[:] = sc.k_dw_n
+        self.v_M0[:] = 0.0
+        trim = np.tan(sc.tilt_static_rad) * self.pM.mass_kg * g
+        self.trim_force_M[:, 0] = trim[:, 1]
+        self.trim_force_M[:, 1] = -trim[:, 0]
+        self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
+        self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
+        self.contacts.reset(idx)
+        self.data.eq_active[self.eq_ids] = 0
+        self.qpos[:, 0, :3] = self.origin + np.array([0.0, 0.0, self._rest_height()])
+        self.qpos[:, 0, 3:] = np.array([1.0, 0.0, 0.0, 0.0])
+        self.qvel[:] = 0.0
+        self.seat_child(idx)
+        self._weld(idx)
+        self.omega_M[:] = self.pM.omega_min_rad_s
+        self.omega_C[:] = self.pC.omega_min_rad_s
+        self.ctrl_M.reset(idx)
+        self.ctrl_C.reset(idx)
+        self.child_armed[:] = False
+        st = self._true_state()
+        self.loop.reset_rows(idx, st["p_C"], st["v_C"], st["p_M"], st["v_M"], st["tilt"])
+        self.loop.ended[:] = True
+
+        # autonomy-side randomness of each mission: the route's bearing and scale
+        route = component_rng(self._seed, "mission/route", self.seed_space)
+        sc_cfg = m.scenario(self.scenario)
+        bearing = np.radians(sc_cfg.bearing_jitter_deg) * (2.0 * route.random(n) - 1.0)
+        scale = 1.0 + sc_cfg.scale_jitter * (2.0 * route.random(n) - 1.0)
+        s = self.cfg.sensors
+        self.nav_rtk_M = RTKReceiver(s.rtk, component_rng(self._seed, "mission/rtk_carrier", self.seed_space))
+        self.nav_rtk_C = RTKReceiver(s.rtk, component_rng(self._seed, "mission/rtk_child", self.seed_space))
+        rng_cfg = s.range
+        self.range_C = RangeSensor(rng_cfg, component_rng(self._seed, "mission/range_child", self.seed_space))
+        self.range_M = RangeSensor(rng_cfg, component_rng(self._seed, "mission/range_carrier", self.seed_space))
+        L = m.link
+        self.link_MC = TelemetryLink(
+            n,
+            6,
+            L.rate_hz,
+            L.latency_s,
+            L.loss_prob,
+            self.dt,
+            component_rng(self._seed, "mission/link_mc", self.seed_space),
+        )
+        self.link_CM = TelemetryLink(
+            n,
+            6,
+            L.child_state_rate_hz,
+            L.latency_s,
+            L.loss_prob,
+            self.dt,
+            component_rng(self._seed, "mission/link_cm", self.seed_space),
+        )
+        hb = float(self.pC.body_center_B_m[2] - 0.5 * self.pC.body_size_m[2])  # hub underside below the CoM
+        self.hub_bottom = hb
+        seated_range = self.seat + hb
+        self.geometry = MissionGeometry(
+            seated_range_child_m=seated_range,
+            seated_range_carrier_m=seated_range,
+            deck_agl_landed_m=self._rest_height() - m.ground_altitude_m + float(self.pM.deck_height_m),
+            deck_height_m=float(self.pM.deck_height_m),
+        )
+        self.sup = MissionSupervisor(
+            n, m, self.scenario, self.geometry, self.dt, bearing, scale, start_deck_W=st["p_M"].copy()
+        )
+        self.route_bearing_rad, self.route_scale = bearing, scale
+        self.control_steps = 0
+        self.physics_steps = 0
+        self._rec: dict[str, list[np.ndarray]] = {}
+        self.end_step = np.full(n, -1, dtype=np.int64)
+
+    # ------------------------------------------------------------------ sensing
+
+    def _range_truth(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """True readings of the child's downward and the carrier's upward range sensors (m; NaN: no return)."""
+        R_M, R_C = st["R_M"], st["R_C"]
+        com_C = self.qpos[:, 1, :3] - self.origin
+        z_C, z_M = R_C[:, :, 2], R_M[:, :, 2]
+        o_C = com_C + self.hub_bottom * z_C
+        deck = st["p_M"]
+        deck_r = 0.5 * float(self.pM.deck_diameter_m)
+        t_deck = _ray_plane(o_C, -z_C, deck, z_M, deck_r)
+        ground = np.zeros_like(o_C)
+        ground[:, 2] = self.mission.ground_altitude_m
+        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), o_C.shape)
+        t_ground = _ray_plane(o_C, -z_C, ground, up, None)
+        r_child = np.fmin(t_deck, t_ground)
+        t_child = _ray_plane(deck, z_M, o_C, z_C, self.mission.child_disc_radius_m)
+        cap = self.mission.range_max_m
+        r_child = np.where(r_child <= cap, r_child, np.nan)
+        r_carrier = np.where(t_child <= cap, t_child, np.nan)
+        return r_child, r_carrier
+
+    # ------------------------------------------------------------------ step
+
+    def mission_step(self) -> None:
+        """One control step of every mission (see the module docstring)."""
+        m, dt = self.mission, self.dt
+        t = self.control_steps * dt
+        st = self._true_state()
+        pM, vM = self.nav_rtk_M.measure(st["p_M"], st["v_M"])
+        pC, vC = self.nav_rtk_C.measure(st["p_C"], st["v_C"])
+        since_release = t - self.sup.t_release
+        L = m.link
+        outage = (
+            (L.outage_duration_s > 0.0)
+            & (since_release >= L.outage_start_s)
+            & (since_release < L.outage_start_s + L.outage_duration_s)
+        )
+        self.link_MC.step(np.concatenate([pM, vM], axis=1), blocked=outage)
+        self.link_CM.step(np.concatenate([pC, vC], axis=1), blocked=outage)
+        rC_true, rM_true = self._range_truth(st)
+        rC, rC_ok = self.range_C.measure(np.nan_to_num(rC_true, nan=np.inf))
+        rM, rM_ok = self.range_M.measure(np.nan_to_num(rM_true, nan=np.inf))
+        terminal_rows = np.isin(self.sup.phase_C, (Phase.TERMINAL, Phase.VERIFY))
+        inp = MissionInputs(
+            t_s=t,
+            p_M=pM,
+            v_M=vM,
+            p_C=pC,
+            v_C=vC,
+            rx_M=self.link_MC.payload,
+            rx_M_age_s=self.link_MC.age_s(),
+            rx_C=self.link_CM.payload,
+            rx_C_age_s=self.link_CM.age_s(),
+            range_C_m=rC,
+            range_C_ok=rC_ok,
+            range_M_m=rM,
+            range_M_ok=rM_ok,
+            e_hat_m=np.where(terminal_rows[:, None], self.loop.e_hat, np.inf),
+            gate_open=self.loop.gate.authorized & terminal_rows,
+        )
+        cmd = self.sup.step(inp)
+        starts = np.flatnonzero(cmd.terminal_start)
+        if starts.size:
+            self.loop.reset_rows(
+                starts, st["p_C"][starts], st["v_C"][starts], st["p_M"][starts], st["v_M"][starts], st["tilt"][starts]
+            )
+        policy = cmd.child_mode == CHILD_POLICY
+        action = self.controller.act(self.loop.obs)
+        a, v_ref_loop = self.loop.command(action)
+        v_ref = np.where(policy[:, None], v_ref_loop, cmd.v_ref_C)
+        self.child_armed = cmd.child_mode != CHILD_IDLE
+        self.p_ref_M = cmd.p_ref_M - np.array([0.0, 0.0, self.geometry.deck_height_m]) + self.origin
+        self.v_M0 = cmd.v_ff_M
+        opened = np.flatnonzero(cmd.latch_open & self.captured())
+        if opened.size:
+            self.release(opened)
+
+        w_gust, *sensor_noise = self.noise.take()
+        f_gust_C = self.gust_C.step(w_gust[0])
+        f_gust_M = self.gust_M.step(w_gust[1])
+        for _ in range(self._substeps()):
+            self._physics_step(v_ref, f_gust_C, f_gust_M)
+        self.control_steps += 1
+        st2 = self._true_state()
+        self.loop.observe(a, st2["p_C"], st2["v_C"], st2["p_M"], st2["v_M"], st2["tilt"], sensor_noise, st2["cam_axis"])
+        e = st2["p_M"] - st2["p_C"]
+        v_rel = st2["v_C"] - st2["v_M"]
+        capture = (
+            cmd.capture_enabled
+            & ~cmd.latch_open
+            & ~self.captured()
+            & self.contacts.in_contact  # the latch closes on the feet touching the deck
+            & capture_envelope(
+                np.hypot(e[:, 0], e[:, 1]), -e[:, 2], np.hypot(v_rel[:, 0], v_rel[:, 1]), v_rel[:, 2], cfg=self.cfg
+            )
+        )
+        if capture.any():
+            self._weld(np.flatnonzero(capture))
+        self._record(t + dt, cmd, inp, rC, rC_ok, rM, rM_ok, pM, pC, st2)
+
+    def _record(
+        self,
+        t: float,
+        cmd: MissionCommands,
+        inp: MissionInputs,
+        rC: np.ndarray,
+        rC_ok: np.ndarray,
+        rM: np.ndarray,
+        rM_ok: np.ndarray,
+        pM: np.ndarray,
+        pC: np.ndarray,
+        st: dict[str, np.ndarray],
+    ) -> None:
+        """Append this step's samples of every mission to the trace buffers."""
+        q = self.qpos.copy()
+        q[:, :, :3] -= self.origin[:, None, :]
+        link_up = inp.rx_M_age_s <= self.mission.link.timeout_s + 1e-9
+        row = {
+            "t": np.full(1, t),
+            "qpos": q.reshape(self.n, 14),
+            "qvel": self.qvel.reshape(self.n, 12).copy(),
+            "thrust_M": (self.omega_M / self.pM.omega_max_rad_s) ** 2,
+            "thrust_C": (self.omega_C / self.pC.omega_max_rad_s) ** 2,
+            "armed_C": self.child_armed.copy(),
+            "range_C": rC,
+            "range_C_ok": rC_ok,
+            "range_M": rM,
+            "range_M_ok": rM_ok,
+            "phase_M": self.sup.phase_M.copy(),
+            "phase_C": self.sup.phase_C.copy(),
+            "rtk_err_M": pM - st["p_M"],
+            "rtk_err_C": pC - st["p_C"],
+            "gate_open": self.loop.gate.authorized & (self.sup.phase_C == Phase.TERMINAL),
+            "q_child": cmd.q_child,
+            "q_carrier": cmd.q_carrier,
+            "q_dock": cmd.q_dock,
+            "link_up": link_up,
+            "attempt": self.sup.attempts.copy(),
+            "gap_true": -(st["p_M"] - st["p_C"])[:, 2],
+            "captured": self.captured(),
+        }
+        for k, v in row.items():
+            self._rec.setdefault(k, []).append(np.asarray(v))
+
+    # ------------------------------------------------------------------ campaign
+
+    def run(self, tail_s: float = 2.0, progress: Any = None) -> list[MissionTrace]:
+        """Simulate until every mission has ended (plus ``tail_s``) or the time limit; one trace per mission."""
+        m = self.mission
+        max_steps = math.ceil(m.time_limit_s / self.dt)
+        tail = math.ceil(tail_s / self.dt)
+        while self.control_steps < max_steps:
+            self.mission_step()
+            done = self.sup.done()
+            newly = done & (self.end_step < 0)
+            self.end_step[newly] = self.control_steps + tail
+            if progress is not None:
+                progress(self.control_steps * self.dt)
+            if done.all() and self.control_steps >= int(self.end_step.max()):
+                break
+        self.end_step[self.end_step < 0] = self.control_steps
+        return [self._trace(i) for i in range(self.n)]
+
+    def _trace(self, i: int) -> MissionTrace:
+        m = self.mission
+        T = int(min(self.end_step[i], self.control_steps))
+        R = {k: np.stack(v[:T]) for k, v in self._rec.items()}
+        t = R["t"][:, 0]
+        qpos = R["qpos"][:, i]
+        qvel = R["qvel"][:, i]
+        phase_M = R["phase_M"][:, i].astype(np.uint8)
+        phase_C = R["phase_C"][:, i].astype(np.uint8)
+        armed_M = ~np.isin(phase_M, (Phase.GROUND, Phase.LANDED))
+        deck_h = float(self.pM.deck_height_m)
+        carrier = VehicleTrace(
+            p_W_m=qpos[:, 0:3],
+            v_W_m_s=qvel[:, 0:3],
+            quat_wxyz=qpos[:, 3:7],
+            omega_B_rad_s=qvel[:, 3:6],
+            motor_thrust_frac=R["thrust_M"][:, i],
+            armed=armed_M,
+            range_m=R["range_M"][:, i],
+            range_valid=R["range_M_ok"][:, i],
+            phase=phase_M,
+            range_orientation="up",
+            rtk_p_W_m=qpos[:, 0:3] + R["rtk_err_M"][:, i],
+        )
+        child = VehicleTrace(
+            p_W_m=qpos[:, 7:10],
+            v_W_m_s=qvel[:, 6:9],
+            quat_wxyz=qpos[:, 10:14],
+            omega_B_rad_s=qvel[:, 9:12],
+            motor_thrust_frac=R["thrust_C"][:, i],
+            armed=R["armed_C"][:, i],
+            range_m=R["range_C"][:, i],
+            range_valid=R["range_C_ok"][:, i],
+            phase=phase_C,
+            range_orientation="down",
+            rtk_p_W_m=qpos[:, 7:10] + R["rtk_err_C"][:, i],
+        )
+        flags = {k: R[k][:, i].astype(bool) for k in (*FLAG_NAMES, "captured")}
+        flags["attempt"] = R["attempt"][:, i].astype(np.int64)
+        flags["gap_true_m"] = R["gap_true"][:, i]
+        trial = self.first_trial + i
+        transitions = [
+            PhaseTransition(tr.t_s, tr.vehicle, tr.src.name.lower(), tr.dst.name.lower(), tr.reason)
+            for tr in self.sup.transitions
+            if tr.row == i and tr.t_s <= t[-1] + 1e-9
+        ]
+        meta = {
+            "scenario": self.scenario,
+            "seed": self._seed,
+            "trial": trial,
+            "origin_lat_deg": m.origin_lat_deg,
+            "origin_lon_deg": m.origin_lon_deg,
+            "origin_alt_m": m.origin_alt_m,
+            "utc_start_us": round((m.utc_start_s + TRIAL_UTC_SPACING_S * trial) * 1e6),
+            "dt_s": self.dt,
+            "deck_height_m": deck_h,
+            "seated_com_height_m": float(self.seat),
+            "gate_height_m": self.cfg.autonomy.gate.gate_height_m,
+            "route_bearing_deg": float(np.degrees(self.route_bearing_rad[i])),
+            "route_scale": float(self.route_scale[i]),
+            "wake_gain_n": float(self.k_dw[i]),
+            "gust_sigma_n": float(self.gust_C.sigma[i, 0]) if hasattr(self.gust_C, "sigma") else None,
+            "controller": getattr(self.controller, "name", "?"),
+        }
+        return MissionTrace(
+            t_s=t, carrier=carrier, child=child, transitions=transitions, flags=flags, qpos=qpos, meta=meta
+        )
