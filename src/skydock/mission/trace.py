@@ -142,5 +142,8 @@ class MissionTrace:
                 val = getattr(v, f.name)
                 if isinstance(val, np.ndarray) and val.shape[0] != n:
                     raise InputFileError(f"mission trace: {name}.{f.name} has {val.shape[0]} rows, t_s has {n}")
+        for k, arr in self.flags.items():
+            if np.shape(arr)[:1] != (n,):
+                raise InputFileError(f"mission trace: flags.{k} has shape {np.shape(arr)}, expected ({n},)")
         if self.qpos is not None and self.qpos.shape != (n, 14):
             raise InputFileError(f"mission trace: qpos has shape {self.qpos.shape}, expected ({n}, 14)")

@@ -39,7 +39,13 @@ class TelemetryLink:
         self.step_count = 0
 
     def reset(self, idx: np.ndarray, payload: np.ndarray | None = None) -> None:
-        """Rows ``idx`` start with ``payload`` received now (or with nothing received)."""
+        """Rows ``idx`` start with ``payload`` received now (or with nothing received).
+
+        Packets of these rows still in flight (sent before the reset) are dropped: they belong to the
+        previous episode and would otherwise replace the reset state with an older one.
+        """
+        for _, _, ok in self._queue:
+            ok[idx] = False
         if payload is None:
             self.sent_step[idx] = -(10**9)
         else:
