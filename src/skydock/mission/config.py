@@ -66,7 +66,13 @@ class ScenarioConfig:
         4.0, unit="s", lo=0.0, hi=600.0, doc="Time after release before the carrier starts along its path."
     )
     loiter_s: float = param(
-        8.0, unit="s", lo=0.0, hi=600.0, doc="Child hover time at each sortie waypoint (its 'task' there)."
+        14.0,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        paper=_EXP1,
+        doc="Child hover time at each sortie waypoint (its 'task' there); sets the independent flight time "
+        "(paper: ~87 s near, 63.5 s translating).",
     )
     bearing_jitter_deg: float = param(
         180.0,
@@ -99,6 +105,14 @@ class TranslatingScenarioConfig(ScenarioConfig):
     )
     carrier_speed_m_s: float = param(
         1.0, unit="m/s", lo=0.0, hi=10.0, paper=_EXP2, doc="Carrier speed along its path after release."
+    )
+    loiter_s: float = param(
+        16.0,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        paper=_EXP2,
+        doc="Child hover time at each sortie waypoint; sets the independent flight time (paper: 63.48 s).",
     )
 
 

@@ -161,7 +161,7 @@ def kinematic_mission_trace(
         "gate_open": terminal & (t >= f["term"] + 0.03 * D),
         "q_child": docked,
         "q_carrier": docked,
-        "q_dock": t >= f["descent"],
+        "q_dock": docked,  # held from the touchdown through the dwell into the descent, as the supervisor logs it
         "link_up": np.ones(n, bool),
         "attempt": np.where(t >= f["term"], 1, 0).astype(np.int32),
     }
