@@ -84,7 +84,7 @@ def test_logs_open_in_pyulog_and_the_table_comes_from_them(near_traces: list, tm
     for name in (res.carrier_log, res.child_log):
         ulog = ULog(str(tmp_path / name))
         topics = {d.name for d in ulog.data_list}
-        assert TOPICS <= topics, TOPICS - topics
+        assert topics >= TOPICS, TOPICS - topics
         for d in ulog.data_list:
             assert np.all(np.diff(d.data["timestamp"].astype(np.int64)) > 0), d.name
     # the campaign's values are exactly what the analysis of the two files gives
