@@ -320,24 +320,32 @@ class MissionSupervisor:
             lost = term & ~link_C
             self._enter_link_hold(lost, inp, t, "telemetry lost in the terminal phase")
             term &= ~lost
-            touchdown = term & inp.range_C_ok & (inp.range_C_m <= geo.seated_range_child_m + D.range_tolerance_m)
-            self._go(touchdown, "child", Phase.VERIFY, "touchdown: range at the seated value", t)
-            self._go(touchdown, "carrier", Phase.VERIFY, "child reports touchdown", t)
-            self.verifier.reset(np.flatnonzero(touchdown))
+            # touchdown (the land detector): range at the seated value and no longer moving vertically
             r_hat = np.sqrt(inp.e_hat_m[:, 0] ** 2 + inp.e_hat_m[:, 1] ** 2)
-            left = term & ~touchdown & ((r_hat > c.abort_radius_m) | (-inp.e_hat_m[:, 2] > c.abort_height_m))
-            timeout = term & ~touchdown & ~left & (t - self.t_enter_C >= c.terminal_timeout_s)
+            contact = (
+                term
+                & inp.range_C_ok
+                & (inp.range_C_m <= geo.seated_range_child_m + D.range_tolerance_m)
+                & (np.abs(v_rel_z_C) < D.vz_max_m_s)
+            )
+            off_centre = contact & (r_hat >= D.planar_max_m)
+            touchdown = contact & ~off_centre
+            self._go(touchdown, "child", Phase.VERIFY, "touchdown: range at the seated value, motors to idle", t)
+            self._go(touchdown, "carrier", Phase.VERIFY, "child reports touchdown", t)
+            self._go(off_centre, "child", Phase.ABORT_CLIMB, "abort: touchdown off the deck centre", t)
+            self.verifier.reset(np.flatnonzero(touchdown))
+            left = term & ~contact & ((r_hat > c.abort_radius_m) | (-inp.e_hat_m[:, 2] > c.abort_height_m))
+            timeout = term & ~contact & ~left & (t - self.t_enter_C >= c.terminal_timeout_s)
             self._go(left, "child", Phase.ABORT_CLIMB, "abort: left the terminal region", t)
             self._go(timeout, "child", Phase.ABORT_CLIMB, f"abort: no touchdown within {c.terminal_timeout_s:g} s", t)
-            still = term & ~touchdown & ~left & ~timeout
+            still = term & ~contact & ~left & ~timeout
             mode[still] = CHILD_POLICY
             capture[still | touchdown] = True
+            latch_open[off_centre] = True
 
         ver = PC == Phase.VERIFY
-        if ver.any():
-            mode[ver] = CHILD_VELOCITY
-            v_ref[ver] = vM_hat[ver]
-            v_ref[ver, 2] -= D.press_down_m_s
+        if ver.any():  # landed: rotors idle, the latch may close; re-armed only by an abort
+            mode[ver] = CHILD_IDLE
             capture[ver] = True
         # docking verification (child side q_C, carrier side q_M, then the dwell)
         self.q_child = child_confirmation(

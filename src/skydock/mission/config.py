@@ -185,13 +185,6 @@ class DockingConfig:
         hi=60.0,
         doc="After touchdown, q_dock must be confirmed within this, else the attempt is aborted (retry).",
     )
-    press_down_m_s: float = param(
-        0.2,
-        unit="m/s",
-        lo=0.0,
-        hi=1.0,
-        doc="Child's downward relative velocity command while seated and verifying (keeps the feet on the deck).",
-    )
 
 
 @dataclass(frozen=True)

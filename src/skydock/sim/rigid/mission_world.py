@@ -290,7 +290,7 @@ class MissionWorld(RigidRecoveryWorld):
             )
         )
         if capture.any():
-            self._weld(np.flatnonzero(capture))
+            self._weld(np.flatnonzero(capture), seat=True)
         self._record(t + dt, cmd, inp, rC, rC_ok, rM, rM_ok, pM, pC, st2)
 
     def _record(

@@ -362,8 +362,12 @@ class RigidRecoveryWorld(LoopViews):
         """Switch the capture weld of ``rows`` off."""
         self.data.eq_active[self.eq_ids[rows]] = 0
 
-    def _weld(self, rows: np.ndarray) -> None:
-        """Switch the capture weld of ``rows`` on, holding their current relative pose."""
+    def _weld(self, rows: np.ndarray, seat: bool = False) -> None:
+        """Switch the capture weld of ``rows`` on, holding their current relative pose.
+
+        ``seat``: hold the child level at the seated height instead (its planar offset kept), as a
+        latch that pulls a child touching down on one foot onto the deck.
+        """
         m, d = self.model, self.data
         for i in rows:
             eq = self.eq_ids[i]
@@ -376,7 +380,11 @@ class RigidRecoveryWorld(LoopViews):
             rel_q = np.empty(4)
             mujoco.mju_mulQuat(rel_q, q1_inv, q2)
             m.eq_data[eq, 0:3] = 0.0  # anchor at body2's origin
-            m.eq_data[eq, 3:6] = R1.T @ (p2 - p1)
+            rel_p = R1.T @ (p2 - p1)
+            if seat:
+                rel_p[2] = self.deck_B[2] + self.seat
+                rel_q = np.array([1.0, 0.0, 0.0, 0.0])
+            m.eq_data[eq, 3:6] = rel_p
             m.eq_data[eq, 6:10] = rel_q
             m.eq_data[eq, 10] = 1.0
             d.eq_active[eq] = 1
