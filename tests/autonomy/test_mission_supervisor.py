@@ -289,3 +289,16 @@ def test_batched_rows_are_independent() -> None:
         cmd = sup.step(inp)
         p = cmd.p_ref_M.copy()
     assert sup.phase_M[0] == sup.phase_M[1]  # the link is not used before the release
+
+
+def test_link_holds_do_not_reset_the_attempt_limit() -> None:
+    """Attempts interrupted by link losses count towards the limit: never more than 1 + max_retries."""
+    w0 = KinematicWorld(script=Script(terminal_descent_m_s=0.0))
+    w0.run(lambda: bool(w0.sup.phase_C[0] == Phase.TERMINAL))
+    t0 = w0.t
+    # the link drops for 3 s every 6 s once the terminal phase has begun, and the policy never lands
+    w = KinematicWorld(script=Script(terminal_descent_m_s=0.0, link_down=lambda t: t > t0 and (t - t0) % 6.0 < 3.0))
+    w.run(lambda: bool(w.sup.done()[0]), max_s=600.0)
+    assert w.sup.phase_C[0] == Phase.SAFE_HOLD
+    assert int(w.sup.attempts[0]) <= 1 + w.cfg.mission.max_retries
+    assert Phase.LINK_HOLD in w.child_path()

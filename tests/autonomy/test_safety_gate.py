@@ -272,22 +272,22 @@ def test_never_authorised_unless_paper_inequalities_held_for_dwell(data: tuple[n
 @given(cmd=st.floats(-3, 3), gap=st.floats(-0.5, 6.0), authorized=st.booleans())
 def test_supervise_vertical_pointwise(cmd: float, gap: float, authorized: bool) -> None:
     """Authorised: untouched. Not: never more descent than commanded, no descent below the hold height
-    (gate height + hold margin), and above it no command that would cross it within one control period."""
+    (gate height + hold margin) but a climb back to it, and above it no command that would cross it within
+    one control period."""
     cfg = GateConfig()
     out = float(supervise_vertical(np.array([cmd]), np.array([gap]), np.array([authorized]), cfg)[0])
     if authorized:
         assert out == cmd
         return
     assert out >= cmd
-    if cmd >= 0.0:
-        assert out == cmd
     hold = cfg.gate_height_m + cfg.hold_margin_m  # a closed gate holds the child this high
+    if cmd >= 0.0 and gap >= hold:
+        assert out == cmd  # climbing above the hold height is never changed
+    assert out == max(cmd, cfg.approach_gain_1_s * (hold - gap))
     if gap <= hold:
-        assert out >= 0.0
-        assert out == max(cmd, 0.0)
+        assert out >= 0.0  # no descent; below the hold height it climbs back (active hold)
     else:
         assert gap + out * DT >= hold - 1e-12
-        assert out == max(cmd, -cfg.approach_gain_1_s * (gap - hold))
 
 
 @settings(max_examples=200, deadline=None)
@@ -313,8 +313,31 @@ def test_supervise_vertical_batched_and_uses_config() -> None:
     cmd = np.array([-1.0, -1.0, -1.0, -1.0, 0.4])
     gap = np.array([0.5, 1.0, 1.2, 3.0, 0.2])
     auth = np.array([False, False, False, False, False])
-    np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg), [0.0, 0.0, -0.4, -1.0, 0.4], atol=1e-15)
+    np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg), [1.0, 0.0, -0.4, -1.0, 1.6], atol=1e-15)
     np.testing.assert_array_equal(supervise_vertical(cmd, gap, ~auth, cfg), cmd)
     # the hold margin raises the height a closed gate settles at
     cfg_m = dataclasses.replace(cfg, hold_margin_m=0.1)
-    np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg_m), [0.0, 0.0, -0.2, -1.0, 0.4], atol=1e-15)
+    np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg_m), [1.2, 0.2, -0.2, -1.0, 1.8], atol=1e-15)
+    # a per-row hold height (where authorisation was withdrawn) replaces the default
+    held = supervise_vertical(cmd, gap, auth, cfg, hold_height_m=np.array([0.5, 0.9, 1.0, 1.0, 0.2]))
+    np.testing.assert_allclose(held, [0.0, -0.2, -0.4, -1.0, 0.4], atol=1e-15)
+
+
+def test_gate_hold_height_follows_withdrawals() -> None:
+    """A closed gate holds min(gap at the withdrawal, gate height + margin); authorisation resets it."""
+    cfg = GateConfig()
+    gate = SafetyGate(2, cfg, DT)
+    top = cfg.gate_height_m + cfg.hold_margin_m
+    gate.reset(np.arange(2), np.array([0.3, 2.0]))
+    np.testing.assert_allclose(gate.hold_height_m, [0.3, top])
+    ok = np.ones((2, 4), dtype=bool)
+    for _ in range(gate.required_steps + 1):
+        gate.update(ok, np.array([0.3, 0.2]))
+    assert gate.authorized.all()
+    np.testing.assert_allclose(gate.hold_height_m, [top, top])
+    bad = ok.copy()
+    bad[:, 1] = False  # the marker goes stale: immediate pause
+    gate.update(bad, np.array([0.25, 0.8]))
+    np.testing.assert_allclose(gate.hold_height_m, [0.25, top])
+    gate.update(bad, np.array([0.1, 0.7]))  # pushed down while closed: the hold height stays
+    np.testing.assert_allclose(gate.hold_height_m, [0.25, top])

@@ -310,7 +310,12 @@ class MissionSupervisor:
             mode[ret] = CHILD_VELOCITY
             latch_open[ret] = True
             v_ref[ret] = self._goto(inp.p_C[ret], standoff[ret], vM_hat[ret])
-            arrive = ret & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
+            ready = ret & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
+            # a return after a link hold resumes the attempts already made: the limit counts them all
+            exhausted = ready & (self.attempts > c.max_retries)
+            self._go(exhausted, "child", Phase.SAFE_HOLD, f"{int(c.max_retries) + 1} attempts failed: safe hold", t)
+            self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
+            arrive = ready & ~exhausted
             terminal_start |= arrive
             self.attempts[arrive] += 1
             self._start_terminal(arrive, t, "at the stand-off point over the carrier")

@@ -9,9 +9,9 @@ Four conditions are evaluated every navigation step:
 
 Descent is authorised only after all four have held continuously for ``dwell_s``. Any
 failure withdraws authorisation at once (and restarts the dwell): the child then holds
-its height until all recover. Below ``gate_height_m`` the vertical command may not
-descend without authorisation; above it the child may descend, but not past the gate
-height.
+its height until all recover (an active hold, see :func:`supervise_vertical`). A closed
+gate holds the child ``hold_margin_m`` above ``gate_height_m``; above that the child may
+descend, but not past it.
 """
 
 from __future__ import annotations
@@ -61,29 +61,52 @@ class SafetyGate:
         self.required_steps = max(math.ceil(cfg.dwell_s / dt_s - 1e-9), 0)
         self.dwell_steps = np.zeros(n, dtype=np.int64)
         self.authorized = np.zeros(n, dtype=bool)
+        self.hold_top_m = cfg.gate_height_m + cfg.hold_margin_m
+        # height (gap above the deck, m) a closed gate holds each row at: the hold height, or the
+        # height at which authorisation was withdrawn if that was lower
+        self.hold_height_m = np.full(n, self.hold_top_m)
 
-    def reset(self, idx: np.ndarray) -> None:
+    def reset(self, idx: np.ndarray, gap_hat_m: np.ndarray | None = None) -> None:
+        """Rows ``idx`` start unauthorised, held at ``min(gap_hat, hold height)`` (the hold height if not given)."""
         self.dwell_steps[idx] = 0
         self.authorized[idx] = False
+        top = self.hold_top_m
+        self.hold_height_m[idx] = top if gap_hat_m is None else np.minimum(gap_hat_m, top)
 
-    def update(self, conditions: np.ndarray) -> GateStatus:
-        """Advance with this step's (N, 4) condition table."""
+    def update(self, conditions: np.ndarray, gap_hat_m: np.ndarray | None = None) -> GateStatus:
+        """Advance with this step's (N, 4) condition table (and the estimated gap, m, for the hold height)."""
         all_ok = conditions[:, 0] & conditions[:, 1] & conditions[:, 2] & conditions[:, 3]
         self.dwell_steps = np.where(all_ok, self.dwell_steps + 1, 0)
         # dwell_steps counts this step too: k steps true span (k - 1) periods + this one
+        was = self.authorized
         self.authorized = all_ok & (self.dwell_steps > self.required_steps)
+        if gap_hat_m is not None:
+            closed_now = was & ~self.authorized
+            self.hold_height_m = np.where(
+                self.authorized,
+                self.hold_top_m,
+                np.where(closed_now, np.minimum(gap_hat_m, self.hold_top_m), self.hold_height_m),
+            )
         return GateStatus(conditions, all_ok, self.authorized.copy(), self.dwell_steps.copy())
 
 
 def supervise_vertical(
-    v_rel_z_cmd_m_s: np.ndarray, gap_hat_m: np.ndarray, authorized: np.ndarray, cfg: GateConfig
+    v_rel_z_cmd_m_s: np.ndarray,
+    gap_hat_m: np.ndarray,
+    authorized: np.ndarray,
+    cfg: GateConfig,
+    hold_height_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Apply the gate to the commanded relative vertical velocity (m/s, up positive).
 
-    Without authorisation: below the gate height no descent at all (hold); above it,
-    descent is limited to ``approach_gain * (gap - gate_height - hold_margin)`` so the
-    child settles ``hold_margin`` above the gate height instead of crossing it.
+    Without authorisation the child holds a height: ``hold_height_m`` per row (see
+    :attr:`SafetyGate.hold_height_m`: the gate height plus ``hold_margin``, or the lower height
+    at which authorisation was withdrawn), the gate height plus ``hold_margin`` if not given.
+    The vertical command is raised to at least ``approach_gain * (hold - gap)``: above the hold
+    height that limits descent so the child settles there without crossing it; below it, a
+    disturbance that pushes the child down is corrected by climbing back (an active height
+    hold, not just a zero-velocity command). Climbing and authorised commands are untouched.
     """
-    above = gap_hat_m - (cfg.gate_height_m + cfg.hold_margin_m)
-    floor = np.minimum(-cfg.approach_gain_1_s * above, 0.0)
+    hold = cfg.gate_height_m + cfg.hold_margin_m if hold_height_m is None else hold_height_m
+    floor = -cfg.approach_gain_1_s * (gap_hat_m - hold)
     return np.where(authorized, v_rel_z_cmd_m_s, np.maximum(v_rel_z_cmd_m_s, floor))

@@ -308,6 +308,7 @@ class RecoveryLoop:
         self.estimator.reset(idx, e_rtk)
         self.e_hat[idx] = e_rtk
         self.gap_hat[idx] = -e_rtk[:, 2]
+        self.gate.reset(idx, self.gap_hat[idx])
         self.obs[idx] = build_observation(
             e_rtk,
             vc,
@@ -330,7 +331,9 @@ class RecoveryLoop:
         if self.use_blend:
             v_cmd[:, :2] = blend_lateral(v_cmd[:, :2], self.e_hat[:, :2], c.autonomy.blend)
         if self.gate_enabled:
-            v_cmd[:, 2] = supervise_vertical(v_cmd[:, 2], self.gap_hat, self.gate.authorized, c.autonomy.gate)
+            v_cmd[:, 2] = supervise_vertical(
+                v_cmd[:, 2], self.gap_hat, self.gate.authorized, c.autonomy.gate, self.gate.hold_height_m
+            )
         return a, velocity_reference(v_cmd, self.v_M_meas, c.autonomy.action)
 
     def observe(
@@ -403,7 +406,7 @@ class RecoveryLoop:
             np.sqrt(v_rel_meas[:, 0] ** 2 + v_rel_meas[:, 1] ** 2),
             c.autonomy.gate,
         )
-        status = self.gate.update(cond)
+        status = self.gate.update(cond, self.gap_hat)
 
         # reward (true state), each term separately
         w = c.reward
