@@ -47,6 +47,7 @@ from skydock.fieldlog.analysis import analyze
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.ulog_writer import ULogWriter
 from skydock.mission.trace import MissionTrace, VehicleTrace
+from skydock.sim.rigid.rigid_body import quat_mul, quat_to_rotmat
 
 GPS_RATE_HZ = 10.0  # GNSS rows per second (every other trace row at 20 Hz)
 LAND_DETECTED_RATE_HZ = 1.0  # vehicle_land_detected: 1 Hz heartbeat plus every change
@@ -69,21 +70,6 @@ _Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
 # ---------------------------------------------------------------------------- frames
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b`` of wxyz quaternions (broadcast over leading axes)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
 def quat_flu_enu_to_frd_ned(q_enu_flu_wxyz: np.ndarray) -> np.ndarray:
     """Attitude body FLU -> world ENU (wxyz, (..., 4)) to PX4's body FRD -> world NED, unit norm, w >= 0."""
     q = np.asarray(q_enu_flu_wxyz, dtype=np.float64)
@@ -94,15 +80,7 @@ def quat_flu_enu_to_frd_ned(q_enu_flu_wxyz: np.ndarray) -> np.ndarray:
 
 def quat_to_rot(q_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit wxyz quaternions (body -> world: ``v_W = R v_B``)."""
-    w, x, y, z = np.moveaxis(np.asarray(q_wxyz, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=-2,
-    )
+    return quat_to_rotmat(np.asarray(q_wxyz, dtype=np.float64))
 
 
 def yaw_ned_rad(q_ned_frd_wxyz: np.ndarray) -> np.ndarray:
