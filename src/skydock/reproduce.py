@@ -3,7 +3,10 @@
 1. train the recovery policy (warm start + PPO) into ``OUT/train/`` (or take ``--policy``);
 2. tune the PD baseline's gains on tuning seeds into ``OUT/tune_pd/`` (or take ``--pd-gains``);
 3. evaluate PPO, the tuned PD and the teacher on the same held-out episodes;
-4. write ``OUT/metrics.json``, ``OUT/episodes.csv``, the figures (training reward and
+4. fly ``mission_trials`` randomised full missions per outdoor condition (near,
+   translating) in the MuJoCo world with the trained policy into ``OUT/missions/``
+   (ULog files, the outdoor table computed from them, invariants checked);
+5. write ``OUT/metrics.json``, ``OUT/episodes.csv``, the figures (training reward and
    checkpoint success, held-out comparison, failure classes, traces) and
    ``OUT/report.md`` with the comparison against the paper's figures.
 """
@@ -20,7 +23,7 @@ from skydock.config import SkydockConfig, to_toml
 from skydock.controllers.pd import PDController
 from skydock.controllers.policy import load_policy
 from skydock.controllers.teacher import TeacherController
-from skydock.errors import InputFileError
+from skydock.errors import InputFileError, SkydockError
 from skydock.runio import write_json_atomic, write_text_atomic
 
 
@@ -77,6 +80,7 @@ def reproduce(
     episodes: int | None = None,
     progress: bool = True,
     command: str = "",
+    mission_trials: int = 0,
 ) -> list[str]:
     """Run the whole job into the prepared folder ``out``; returns summary lines."""
     from skydock.commands.evaluate import run_evaluation
@@ -126,6 +130,29 @@ def reproduce(
         ("Training (warm start + PPO)", _training_section(train_metrics, rows)),
         ("PD baseline tuning", _tuning_section(tuning, ppo_episodes)),
     ]
+    missions: dict[str, Any] = {}
+    if mission_trials > 0:
+        from skydock.mission.campaign import InvariantViolationError, results_table, run_campaign
+        from skydock.mission.config import SCENARIOS
+
+        blocks = [
+            f"{mission_trials} randomised missions per condition in the MuJoCo rigid-body world with the trained "
+            "policy (`missions/<condition>/`: PX4 ULog files per vehicle, `report.md`); every number is computed "
+            "from the logs. `skydock mission --trials 100` gives tighter intervals."
+        ]
+        for scenario in SCENARIOS:
+            sub = out / "missions" / scenario
+            sub.mkdir(parents=True, exist_ok=True)
+            try:
+                m = run_campaign(cfg, scenario, mission_trials, 0, policy, sub, progress=progress)
+            except InvariantViolationError as exc:
+                m = json.loads((sub / "metrics.json").read_text())
+                m["error"] = str(exc)
+            missions[scenario] = m
+            verdict = "held on every mission" if m["invariants_ok"] else f"BROKEN: {m.get('error', '')}"
+            blocks.append(f"### {scenario}\n\n{results_table(m)}\nSafety invariants: {verdict}.")
+        sections.append(("Full missions (paper, outdoor table)", "\n\n".join(blocks)))
+    t_missions = time.perf_counter() - t0 - t_train - t_tune
     ev = eval_cfg.evaluation
     metrics = run_evaluation(
         eval_cfg,
@@ -139,12 +166,22 @@ def reproduce(
         extra_sections=sections,
     )
     total = time.perf_counter() - t0
-    timing = {"train_s": t_train, "tune_pd_s": t_tune, "evaluate_s": total - t_train - t_tune, "total_s": total}
+    timing = {
+        "train_s": t_train,
+        "tune_pd_s": t_tune,
+        "missions_s": t_missions,
+        "evaluate_s": total - t_train - t_tune - t_missions,
+        "total_s": total,
+    }
     summary = {
         "timing": timing,
         "command": command,
         "policy": str(policy_path),
         "pd_gains": dataclasses.asdict(eval_cfg.autonomy.pd),
+        "missions": {
+            k: {f: m[f] for f in ("trials", "successes", "success_rate", "success_ci95", "invariants_ok")}
+            for k, m in missions.items()
+        },
     }
     write_json_atomic(out / "reproduce.json", summary)
 
@@ -158,5 +195,16 @@ def reproduce(
         )
     for t in metrics.get("paper_targets", []):
         lines.append(f"paper target {t['key']}: {t['verdict']}")
+    for k, m in missions.items():
+        lo, hi = m["success_ci95"]
+        lines.append(
+            f"missions {k:11s} {m['successes']}/{m['trials']} successful [{100 * lo:.1f}, {100 * hi:.1f}] %, "
+            f"invariants {'held' if m['invariants_ok'] else 'BROKEN'}"
+        )
     lines.append(f"report: {out / 'report.md'}  ({total:.1f} s)")
+    broken = [m["error"] for m in missions.values() if "error" in m]
+    if broken:  # everything is written; now fail loudly
+        for line in lines:
+            print(line)
+        raise SkydockError("; ".join(broken))
     return lines

@@ -10,6 +10,7 @@ from typing import Any
 
 from skydock.cli import add_config_arguments
 from skydock.config import SkydockConfig, load_config, to_toml, with_overrides
+from skydock.errors import SkydockError
 from skydock.runio import prepare_run_dir, write_text_atomic
 
 
@@ -57,6 +58,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     from skydock.reproduce import reproduce
 
     cfg = load_config(args.config, args.overrides)
+    if args.mission_trials < 0:
+        raise SkydockError(f"--mission-trials must be >= 0, got {args.mission_trials}")
     out = prepare_run_dir(args.out, args.force, marker="metrics.json")
     summary = reproduce(
         cfg,
@@ -66,6 +69,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         progress=not args.quiet,
         command=_command_line(),
+        mission_trials=args.mission_trials,
     )
     for line in summary:
         print(line)
@@ -98,4 +102,10 @@ def register(sub: Any) -> None:
     p.add_argument("--episodes", type=int, default=None, help="held-out episodes (default evaluation.episodes)")
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--mission-trials",
+        type=int,
+        default=20,
+        help="full missions per outdoor condition in MuJoCo with the trained policy (0: skip; default 20)",
+    )
     p.set_defaults(func=_reproduce)
