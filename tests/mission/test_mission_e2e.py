@@ -133,7 +133,9 @@ def test_mission_cli_writes_the_table_and_rejects_bad_input(tmp_path: Path, caps
     assert main([*args, *sets]) == 0
     for f in ("metrics.json", "results.csv", "report.md", "config.toml"):
         assert (out / f).is_file()
-    assert len(list((out / "logs").glob("*.ulg"))) == 4
+    assert sorted(p.name for p in (out / "logs").rglob("*.ulg")) == ["carrier.ulg"] * 2 + ["child.ulg"] * 2
+    # the field-log tools read the simulated logs as they are: one folder per trial
+    assert main(["logs", "summarize", str(out / "logs"), "--out", str(tmp_path / "summary"), "--no-figures"]) == 0
     assert "Successful missions" in (out / "report.md").read_text()
     capsys.readouterr()
     assert main([*args, *sets]) == 2  # results exist: needs --force

@@ -234,7 +234,9 @@ def evaluate_trace(
     from skydock.fieldlog.sim_logs import analyze_mission_logs, write_mission_logs
 
     trial = int(trace.meta.get("trial", 0))
-    carrier_path, child_path = write_mission_logs(trace, log_dir, gps_layout=gps_layout, stem=f"trial{trial:04d}")
+    # one folder per trial, as field logs are kept: `skydock logs summarize LOG_DIR` reads them
+    trial_dir = log_dir / f"trial{trial:04d}"
+    carrier_path, child_path = write_mission_logs(trace, trial_dir, gps_layout=gps_layout)
     log = analyze_mission_logs(carrier_path, child_path, cfg.fieldlog)
     success = bool(log.get("mission_success"))
     sup = summarize_trace(trace)
@@ -257,8 +259,8 @@ def evaluate_trace(
         violations=violations,
         paused_crossings=len(crossings),
         paused_crossing_depth_m=max((c[2] for c in crossings), default=0.0),
-        carrier_log=carrier_path.name,
-        child_log=child_path.name,
+        carrier_log=str(carrier_path.relative_to(log_dir)),
+        child_log=str(child_path.relative_to(log_dir)),
     )
 
 
