@@ -273,9 +273,21 @@ class RecoveryLoop:
     # ------------------------------------------------------------------ episodes
 
     def reset_rows(
-        self, idx: np.ndarray, p_C: np.ndarray, v_C: np.ndarray, p_M: np.ndarray, v_M: np.ndarray, tilt: np.ndarray
+        self,
+        idx: np.ndarray,
+        p_C: np.ndarray,
+        v_C: np.ndarray,
+        p_M: np.ndarray,
+        v_M: np.ndarray,
+        tilt: np.ndarray,
+        carrier_nav: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
-        """Start episodes in rows ``idx`` from the given true states (k, ...)."""
+        """Start episodes in rows ``idx`` from the given true states (k, ...).
+
+        ``carrier_nav``: the carrier's deck position and velocity as the child knows them (k, 3)
+        each, e.g. from the telemetry link; by default the carrier's RTK fix and the telemetry
+        velocity model.
+        """
         c, k = self.cfg, idx.shape[0]
         self.rel_bias.reset(idx)
         self.marker.reset(idx)
@@ -304,6 +316,9 @@ class RecoveryLoop:
         tel = self.rng["telemetry/reset"].standard_normal((k, 5))
         self.v_M_meas[idx] = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * tel[:, :3]
         self.tilt_meas[idx] = tilt + c.sensors.telemetry.carrier_tilt_sigma_deg * (math.pi / 180.0) * tel[:, 3:5]
+        if carrier_nav is not None:
+            pm = carrier_nav[0]
+            self.v_M_meas[idx] = carrier_nav[1]
         e_rtk = pm - pc + self.rel_bias.b[idx]
         self.estimator.reset(idx, e_rtk)
         self.e_hat[idx] = e_rtk
@@ -346,11 +361,14 @@ class RecoveryLoop:
         tilt: np.ndarray,
         noise: list[np.ndarray],
         cam_axis_W: np.ndarray | None = None,
+        carrier_nav: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[StepResult, np.ndarray]:
         """After the physics step: outcomes, sensing, estimation, gate, reward, observation.
 
         Inputs are the true states (world ENU) at the end of the step; ``noise`` is this
-        step's blocks of the plan from :meth:`attach_streams`. Returns the step result
+        step's blocks of the plan from :meth:`attach_streams`; ``carrier_nav`` optionally
+        replaces the carrier's RTK deck position and telemetry velocity (N, 3) each by what the
+        child received (the mission world's link). Returns the step result
         (without auto-reset: the world resets its own physics for ``done_rows``) and the
         success mask (for capture).
         """
@@ -387,6 +405,8 @@ class RecoveryLoop:
         pm = self.rtk_M.measure_position(p_M, w_rtk_m)
         e_rtk = pm - pc + self.rel_bias.step(w_bias)
         self.v_M_meas = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * w_tel[:, :3]
+        if carrier_nav is not None:
+            pm, self.v_M_meas = carrier_nav
         self.tilt_meas = tilt + math.radians(c.sensors.telemetry.carrier_tilt_sigma_deg) * w_tel[:, 3:5]
         mk = self.marker.step(e, cam_axis_W, w_mk, u_mk)
         true_range = np.where(on_deck, np.maximum(gap, 0.0), gap + c.terminal.carrier_agl_m)

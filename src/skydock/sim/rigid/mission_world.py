@@ -24,9 +24,9 @@ child seated and latched on the deck. Every control step (50 ms) the world
 Frames: each mission's frame is world ENU with its origin on the ground below the
 carrier's start (the model's grid cell at z = 0).
 
-Known simplification: inside the terminal phase the loop's estimator uses the carrier's
-RTK state directly (as in training), not the broadcast packets; the link's latency and
-loss act on the return, the hold and the verification (q_M).
+In the terminal phase the loop's estimator takes the carrier's deck position and velocity
+from the telemetry link (the newest packet, extrapolated over its age), as the child would;
+in training and ``skydock evaluate`` it uses the carrier's RTK fix directly.
 """
 
 from __future__ import annotations
@@ -216,6 +216,13 @@ class MissionWorld(RigidRecoveryWorld):
 
     # ------------------------------------------------------------------ step
 
+    def _carrier_nav(self, ahead_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The carrier's deck position and velocity as the child knows them: the newest broadcast packet,
+        extrapolated with its velocity over its age (capped at the link timeout) plus ``ahead_s``."""
+        rx, age = self.link_MC.payload, self.link_MC.age_s()
+        horizon = np.minimum(age, self.mission.link.timeout_s) + ahead_s
+        return rx[:, :3] + rx[:, 3:] * horizon[:, None], rx[:, 3:].copy()
+
     def mission_step(self) -> None:
         """One control step of every mission (see the module docstring)."""
         m, dt = self.mission, self.dt
@@ -255,9 +262,16 @@ class MissionWorld(RigidRecoveryWorld):
         )
         cmd = self.sup.step(inp)
         starts = np.flatnonzero(cmd.terminal_start)
+        nav_p, nav_v = self._carrier_nav(0.0)
         if starts.size:
             self.loop.reset_rows(
-                starts, st["p_C"][starts], st["v_C"][starts], st["p_M"][starts], st["v_M"][starts], st["tilt"][starts]
+                starts,
+                st["p_C"][starts],
+                st["v_C"][starts],
+                st["p_M"][starts],
+                st["v_M"][starts],
+                st["tilt"][starts],
+                carrier_nav=(nav_p[starts], nav_v[starts]),
             )
         policy = cmd.child_mode == CHILD_POLICY
         action = self.controller.act(self.loop.obs)
@@ -277,7 +291,17 @@ class MissionWorld(RigidRecoveryWorld):
             self._physics_step(v_ref, f_gust_C, f_gust_M)
         self.control_steps += 1
         st2 = self._true_state()
-        self.loop.observe(a, st2["p_C"], st2["v_C"], st2["p_M"], st2["v_M"], st2["tilt"], sensor_noise, st2["cam_axis"])
+        self.loop.observe(
+            a,
+            st2["p_C"],
+            st2["v_C"],
+            st2["p_M"],
+            st2["v_M"],
+            st2["tilt"],
+            sensor_noise,
+            st2["cam_axis"],
+            carrier_nav=self._carrier_nav(dt),
+        )
         e = st2["p_M"] - st2["p_C"]
         v_rel = st2["v_C"] - st2["v_M"]
         capture = (
