@@ -584,8 +584,16 @@ class GateConfig:
         doc="Above the gate height while closed, descent is limited to this gain times the gap to the hold height. "
         "0.75/s <= 1/(4 tau) for the slowest velocity response (tau = 0.32 s): the approach does not overshoot.",
     )
+    hold_gain_1_s: float = param(
+        2.0,
+        unit="1/s",
+        lo=0.0,
+        hi=20.0,
+        doc="While closed, a child pushed below its hold height (gust, wake) climbs back at this gain times the "
+        "deficit: a stiff height hold (overshoot is upwards, away from the deck).",
+    )
     hold_margin_m: float = param(
-        0.05,
+        0.10,
         unit="m",
         lo=0.0,
         hi=1.0,

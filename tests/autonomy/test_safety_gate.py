@@ -283,7 +283,8 @@ def test_supervise_vertical_pointwise(cmd: float, gap: float, authorized: bool) 
     hold = cfg.gate_height_m + cfg.hold_margin_m  # a closed gate holds the child this high
     if cmd >= 0.0 and gap >= hold:
         assert out == cmd  # climbing above the hold height is never changed
-    assert out == max(cmd, cfg.approach_gain_1_s * (hold - gap))
+    gain = cfg.approach_gain_1_s if gap >= hold else cfg.hold_gain_1_s  # stiffer when restoring from below
+    assert out == max(cmd, gain * (hold - gap))
     if gap <= hold:
         assert out >= 0.0  # no descent; below the hold height it climbs back (active hold)
     else:
@@ -324,7 +325,7 @@ def test_supervise_vertical_batched_and_uses_config() -> None:
 
 
 def test_gate_hold_height_follows_withdrawals() -> None:
-    """A closed gate holds min(gap at the withdrawal, gate height + margin); authorisation resets it."""
+    """A closed gate holds the gap of a withdrawal below the gate height, else gate height + margin."""
     cfg = GateConfig()
     gate = SafetyGate(2, cfg, DT)
     top = cfg.gate_height_m + cfg.hold_margin_m
@@ -337,7 +338,7 @@ def test_gate_hold_height_follows_withdrawals() -> None:
     np.testing.assert_allclose(gate.hold_height_m, [top, top])
     bad = ok.copy()
     bad[:, 1] = False  # the marker goes stale: immediate pause
-    gate.update(bad, np.array([0.25, 0.8]))
-    np.testing.assert_allclose(gate.hold_height_m, [0.25, top])
+    gate.update(bad, np.array([0.25, cfg.gate_height_m + 0.01]))  # paused below / just above the gate height
+    np.testing.assert_allclose(gate.hold_height_m, [0.25, top])  # the second climbs back to the hold height
     gate.update(bad, np.array([0.1, 0.7]))  # pushed down while closed: the hold height stays
     np.testing.assert_allclose(gate.hold_height_m, [0.25, top])

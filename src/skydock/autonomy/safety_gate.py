@@ -62,16 +62,23 @@ class SafetyGate:
         self.dwell_steps = np.zeros(n, dtype=np.int64)
         self.authorized = np.zeros(n, dtype=bool)
         self.hold_top_m = cfg.gate_height_m + cfg.hold_margin_m
-        # height (gap above the deck, m) a closed gate holds each row at: the hold height, or the
-        # height at which authorisation was withdrawn if that was lower
+        # height (gap above the deck, m) a closed gate holds each row at: the hold height (gate height
+        # + margin), or, when authorisation was withdrawn below the gate height, the height it happened at
         self.hold_height_m = np.full(n, self.hold_top_m)
 
+    def _hold_for(self, gap_hat_m: np.ndarray) -> np.ndarray:
+        """Hold height for a pause at ``gap_hat_m``: where it is below the gate height, else the hold height.
+
+        A child paused between the gate height and the hold height climbs back to the hold height
+        rather than hovering on the gate plane, where noise alone would carry it across.
+        """
+        return np.where(gap_hat_m < self.cfg.gate_height_m, gap_hat_m, self.hold_top_m)
+
     def reset(self, idx: np.ndarray, gap_hat_m: np.ndarray | None = None) -> None:
-        """Rows ``idx`` start unauthorised, held at ``min(gap_hat, hold height)`` (the hold height if not given)."""
+        """Rows ``idx`` start unauthorised, held per :meth:`_hold_for` (the hold height if no gap is given)."""
         self.dwell_steps[idx] = 0
         self.authorized[idx] = False
-        top = self.hold_top_m
-        self.hold_height_m[idx] = top if gap_hat_m is None else np.minimum(gap_hat_m, top)
+        self.hold_height_m[idx] = self.hold_top_m if gap_hat_m is None else self._hold_for(gap_hat_m)
 
     def update(self, conditions: np.ndarray, gap_hat_m: np.ndarray | None = None) -> GateStatus:
         """Advance with this step's (N, 4) condition table (and the estimated gap, m, for the hold height)."""
@@ -85,7 +92,7 @@ class SafetyGate:
             self.hold_height_m = np.where(
                 self.authorized,
                 self.hold_top_m,
-                np.where(closed_now, np.minimum(gap_hat_m, self.hold_top_m), self.hold_height_m),
+                np.where(closed_now, self._hold_for(gap_hat_m), self.hold_height_m),
             )
         return GateStatus(conditions, all_ok, self.authorized.copy(), self.dwell_steps.copy())
 
@@ -100,13 +107,16 @@ def supervise_vertical(
     """Apply the gate to the commanded relative vertical velocity (m/s, up positive).
 
     Without authorisation the child holds a height: ``hold_height_m`` per row (see
-    :attr:`SafetyGate.hold_height_m`: the gate height plus ``hold_margin``, or the lower height
-    at which authorisation was withdrawn), the gate height plus ``hold_margin`` if not given.
-    The vertical command is raised to at least ``approach_gain * (hold - gap)``: above the hold
-    height that limits descent so the child settles there without crossing it; below it, a
-    disturbance that pushes the child down is corrected by climbing back (an active height
-    hold, not just a zero-velocity command). Climbing and authorised commands are untouched.
+    :attr:`SafetyGate.hold_height_m`: the gate height plus ``hold_margin``, or the height at
+    which authorisation was withdrawn below the gate height), the gate height plus
+    ``hold_margin`` if not given.
+    The vertical command is raised to at least ``approach_gain * (hold - gap)`` above the hold
+    height, which limits descent so the child settles there without crossing it, and to
+    ``hold_gain * (hold - gap)`` below it: a disturbance that pushes the child down is
+    corrected by climbing back (an active height hold, not just a zero-velocity command).
+    Authorised commands are untouched.
     """
     hold = cfg.gate_height_m + cfg.hold_margin_m if hold_height_m is None else hold_height_m
-    floor = -cfg.approach_gain_1_s * (gap_hat_m - hold)
+    above = gap_hat_m - hold
+    floor = np.where(above >= 0.0, -cfg.approach_gain_1_s * above, -cfg.hold_gain_1_s * above)
     return np.where(authorized, v_rel_z_cmd_m_s, np.maximum(v_rel_z_cmd_m_s, floor))

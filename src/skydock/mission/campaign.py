@@ -264,6 +264,45 @@ def evaluate_trace(
     )
 
 
+def label_aborted_attempts(traces_meta: list[dict[str, Any]], cfg: SkydockConfig) -> dict[str, Any]:
+    """The paper's failure classes of every terminal attempt that ended without docking.
+
+    Each aborted attempt carries the terminal loop's per-episode log signatures up to its
+    abort (``meta["aborted_attempts"]``); they are labelled with the same rules as failed
+    held-out episodes (:func:`skydock.evaluation.failure_classes.label_failures`).
+    """
+    from skydock.evaluation.failure_classes import FAILURE_CLASSES, label_failures
+    from skydock.sim.outcomes import Outcome
+    from skydock.sim.recovery_loop import EPISODE_FIELDS
+
+    recs = [(m.get("trial"), r) for m in traces_meta for r in m.get("aborted_attempts", [])]
+    if not recs:
+        return {"attempts": 0, "classes": dict.fromkeys(FAILURE_CLASSES, 0), "by_attempt": []}
+    table: dict[str, np.ndarray] = {}
+    for k in EPISODE_FIELDS:
+        if k == "outcome":
+            continue
+        table[k] = np.array([np.nan if r.get(k) is None else float(r.get(k, 0.0)) for _, r in recs])
+    left = np.array(["left the terminal region" in r.get("reason", "") for _, r in recs])
+    table["outcome"] = np.where(left, int(Outcome.LEFT_DECK), int(Outcome.GATE_TIMEOUT))
+    labels = label_failures(table, cfg.evaluation.failure_classes)
+    return {
+        "attempts": len(recs),
+        "classes": labels.counts(),
+        "signatures": labels.signature_counts(),
+        "by_attempt": [
+            {
+                "trial": trial,
+                "attempt": r.get("attempt"),
+                "reason": r.get("reason"),
+                "class": str(c),
+                "signature": str(g),
+            }
+            for (trial, r), c, g in zip(recs, labels.failure_class, labels.signature)
+        ],
+    }
+
+
 def _stats(values: list[Any]) -> dict[str, Any]:
     v = np.array([x for x in values if x is not None and np.isfinite(x)], dtype=float)
     if v.size == 0:
@@ -370,6 +409,8 @@ def write_report(path: Path, agg: dict[str, Any], results: list[MissionResult], 
         f"* failure classes: {agg['failure_classes'] or 'none'}",
         f"* terminal attempts per mission: {agg['attempts_histogram']}",
         f"* aborted attempts by reason: {agg['aborts_by_reason'] or 'none'}",
+        f"* aborted attempts by the paper's failure classes (same labelling as held-out episodes): "
+        f"{_class_line(agg.get('aborted_attempt_classes', {}))}",
         f"* link-loss holds: {agg['link_holds']}",
         f"* log-derived vs supervisor outcome disagreements: {agg['log_vs_supervisor_disagreements'] or 'none'}",
         "",
@@ -384,6 +425,11 @@ def write_report(path: Path, agg: dict[str, Any], results: list[MissionResult], 
     for v in agg["invariant_violations"][:20]:
         lines.append(f"* VIOLATION {v}")
     return write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def _class_line(labelled: dict[str, Any]) -> str:
+    counts = {k: v for k, v in labelled.get("classes", {}).items() if v}
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none"
 
 
 def _csv(results: list[MissionResult]) -> str:
@@ -435,8 +481,11 @@ def run_campaign(
     results: list[MissionResult] = []
     bar = tqdm(total=trials, desc=f"missions ({scenario})", unit="mission", disable=not progress, leave=False)
 
+    metas: list[dict[str, Any]] = []
+
     def on_batch(traces: list[MissionTrace]) -> None:
         for tr in traces:
+            metas.append(tr.meta)
             if keep_traces:
                 (out_dir / "traces").mkdir(exist_ok=True)
                 tr.save(out_dir / "traces" / f"trial{int(tr.meta['trial']):04d}.npz")
@@ -469,6 +518,7 @@ def run_campaign(
     agg["paused_crossings"] = int(sum(crossings))
     agg["missions_with_paused_crossings"] = int(sum(c > 0 for c in crossings))
     agg["paused_crossing_depth_max_m"] = float(max((r.paused_crossing_depth_m for r in results), default=0.0))
+    agg["aborted_attempt_classes"] = label_aborted_attempts(metas, cfg)
     meta = {
         "controller": getattr(controller, "name", "?"),
         "seed": seed,

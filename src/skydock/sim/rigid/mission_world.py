@@ -91,7 +91,7 @@ class MissionWorld(RigidRecoveryWorld):
         self.controller = controller
         self.first_trial = first_trial
         super().__init__(
-            n_missions, cfg, seed=seed, seed_space=seed_space, difficulty=1.0, auto_reset=False, track_stats=False
+            n_missions, cfg, seed=seed, seed_space=seed_space, difficulty=1.0, auto_reset=False, track_stats=True
         )
 
     # ------------------------------------------------------------------ layout
@@ -191,6 +191,7 @@ class MissionWorld(RigidRecoveryWorld):
         self.physics_steps = 0
         self._rec: dict[str, list[np.ndarray]] = {}
         self.end_step = np.full(n, -1, dtype=np.int64)
+        self.aborted_attempts: list[list[dict[str, Any]]] = [[] for _ in range(n)]
 
     # ------------------------------------------------------------------ sensing
 
@@ -260,7 +261,10 @@ class MissionWorld(RigidRecoveryWorld):
             e_hat_m=np.where(terminal_rows[:, None], self.loop.e_hat, np.inf),
             gate_open=self.loop.gate.authorized & terminal_rows,
         )
+        before = self.sup.phase_C.copy()
+        n_tr = len(self.sup.transitions)
         cmd = self.sup.step(inp)
+        self._note_aborts(before, n_tr)
         starts = np.flatnonzero(cmd.terminal_start)
         nav_p, nav_v = self._carrier_nav(0.0)
         if starts.size:
@@ -316,6 +320,28 @@ class MissionWorld(RigidRecoveryWorld):
         if capture.any():
             self._weld(np.flatnonzero(capture), seat=True)
         self._record(t + dt, cmd, inp, rC, rC_ok, rM, rM_ok, pM, pC, st2)
+
+    def _note_aborts(self, before: np.ndarray, n_transitions: int) -> None:
+        """Keep the terminal loop's log signatures of every attempt the supervisor just ended without docking.
+
+        They go with the trace (``meta["aborted_attempts"]``) so that the campaign can label each
+        failed attempt with the paper's failure classes, exactly as held-out episodes are labelled.
+        """
+        after = self.sup.phase_C
+        ended = np.isin(before, (Phase.TERMINAL, Phase.VERIFY)) & np.isin(
+            after, (Phase.ABORT_CLIMB, Phase.LINK_HOLD, Phase.SAFE_HOLD)
+        )
+        if not ended.any():
+            return
+        reasons = {tr.row: tr.reason for tr in self.sup.transitions[n_transitions:] if tr.vehicle == "child"}
+        st = self.loop.stats
+        for i in np.flatnonzero(ended):
+            rec: dict[str, Any] = {k: float(v[i]) for k, v in st.items() if k != "outcome"}
+            rec["attempt"] = int(self.sup.attempts[i])
+            rec["t_s"] = self.control_steps * self.dt
+            rec["length_s"] = float(self.loop.steps[i] * self.dt)
+            rec["reason"] = reasons.get(int(i), "")
+            self.aborted_attempts[i].append(rec)
 
     def _record(
         self,
@@ -443,6 +469,10 @@ class MissionWorld(RigidRecoveryWorld):
             "wake_gain_n": float(self.k_dw[i]),
             "gust_sigma_n": float(self.gust_C.sigma[i, 0]) if hasattr(self.gust_C, "sigma") else None,
             "controller": getattr(self.controller, "name", "?"),
+            "aborted_attempts": [
+                {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in rec.items()}
+                for rec in self.aborted_attempts[i]
+            ],
         }
         return MissionTrace(
             t_s=t, carrier=carrier, child=child, transitions=transitions, flags=flags, qpos=qpos, meta=meta
