@@ -264,43 +264,48 @@ def evaluate_trace(
     )
 
 
+DOCKING_CLASS = "docking_verification"  # touched down, then q_dock was not confirmed (or off the deck centre)
+_VERIFY_ABORTS = ("docking not confirmed", "touchdown off the deck centre")
+
+
 def label_aborted_attempts(traces_meta: list[dict[str, Any]], cfg: SkydockConfig) -> dict[str, Any]:
     """The paper's failure classes of every terminal attempt that ended without docking.
 
     Each aborted attempt carries the terminal loop's per-episode log signatures up to its
     abort (``meta["aborted_attempts"]``); they are labelled with the same rules as failed
-    held-out episodes (:func:`skydock.evaluation.failure_classes.label_failures`).
+    held-out episodes (:func:`skydock.evaluation.failure_classes.label_failures`), except
+    attempts that touched down and then failed the docking verification: they did not fail
+    the approach and are counted as :data:`DOCKING_CLASS`.
     """
     from skydock.evaluation.failure_classes import FAILURE_CLASSES, label_failures
     from skydock.sim.outcomes import Outcome
     from skydock.sim.recovery_loop import EPISODE_FIELDS
 
-    recs = [(m.get("trial"), r) for m in traces_meta for r in m.get("aborted_attempts", [])]
-    if not recs:
-        return {"attempts": 0, "classes": dict.fromkeys(FAILURE_CLASSES, 0), "by_attempt": []}
-    table: dict[str, np.ndarray] = {}
-    for k in EPISODE_FIELDS:
-        if k == "outcome":
-            continue
-        table[k] = np.array([np.nan if r.get(k) is None else float(r.get(k, 0.0)) for _, r in recs])
-    left = np.array(["left the terminal region" in r.get("reason", "") for _, r in recs])
-    table["outcome"] = np.where(left, int(Outcome.LEFT_DECK), int(Outcome.GATE_TIMEOUT))
-    labels = label_failures(table, cfg.evaluation.failure_classes)
-    return {
-        "attempts": len(recs),
-        "classes": labels.counts(),
-        "signatures": labels.signature_counts(),
-        "by_attempt": [
-            {
-                "trial": trial,
-                "attempt": r.get("attempt"),
-                "reason": r.get("reason"),
-                "class": str(c),
-                "signature": str(g),
-            }
-            for (trial, r), c, g in zip(recs, labels.failure_class, labels.signature)
-        ],
-    }
+    every = [(m.get("trial"), r) for m in traces_meta for r in m.get("aborted_attempts", [])]
+    verify = [(t, r) for t, r in every if any(k in r.get("reason", "") for k in _VERIFY_ABORTS)]
+    recs = [(t, r) for t, r in every if not any(k in r.get("reason", "") for k in _VERIFY_ABORTS)]
+    rows = [
+        {"trial": t, "attempt": r.get("attempt"), "reason": r.get("reason"), "class": DOCKING_CLASS, "signature": ""}
+        for t, r in verify
+    ]
+    classes: dict[str, int] = dict.fromkeys(FAILURE_CLASSES, 0)
+    signatures: dict[str, int] = {}
+    if recs:
+        table: dict[str, np.ndarray] = {}
+        for k in EPISODE_FIELDS:
+            if k != "outcome":
+                table[k] = np.array([np.nan if r.get(k) is None else float(r.get(k, 0.0)) for _, r in recs])
+        left = np.array(["left the terminal region" in r.get("reason", "") for _, r in recs])
+        table["outcome"] = np.where(left, int(Outcome.LEFT_DECK), int(Outcome.GATE_TIMEOUT))
+        labels = label_failures(table, cfg.evaluation.failure_classes)
+        classes = labels.counts()
+        signatures = labels.signature_counts()
+        rows = [
+            {"trial": t, "attempt": r.get("attempt"), "reason": r.get("reason"), "class": str(c), "signature": str(g)}
+            for (t, r), c, g in zip(recs, labels.failure_class, labels.signature)
+        ] + rows
+    classes[DOCKING_CLASS] = len(verify)
+    return {"attempts": len(every), "classes": classes, "signatures": signatures, "by_attempt": rows}
 
 
 def _stats(values: list[Any]) -> dict[str, Any]:
