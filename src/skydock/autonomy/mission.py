@@ -460,19 +460,19 @@ class MissionSupervisor:
     def _follow_path(self, rows: np.ndarray) -> None:
         """Advance the carrier's reference along its path at the scenario speed (rows: bool mask)."""
         speed, dt = self.sc.carrier_speed_m_s, self.dt
-        for i in np.flatnonzero(rows):
-            k = self.path.index[i]
-            if k >= self.path.count[i]:
-                continue
-            target = self.release_deck_W[i] + self.path.points[i, k]
-            d = target - self.p_ref_M[i]
-            dist = float(np.linalg.norm(d))
-            step = min(speed * dt, dist)
-            if dist > 1e-9:
-                self.p_ref_M[i] += d / dist * step
-                self.v_ff_M[i] = d / dist * (step / dt)
-            if dist - step <= 1e-9:
-                self.path.index[i] = k + 1
+        idx = np.flatnonzero(rows)
+        idx = idx[self.path.index[idx] < self.path.count[idx]]
+        if idx.size == 0:
+            return
+        target = self.release_deck_W[idx] + self.path.points[idx, self.path.index[idx]]
+        d = target - self.p_ref_M[idx]
+        dist = np.linalg.norm(d, axis=1)
+        step = np.minimum(speed * dt, dist)
+        unit = d / np.maximum(dist, 1e-12)[:, None]
+        moving = dist > 1e-9
+        self.p_ref_M[idx] += np.where(moving[:, None], unit * step[:, None], 0.0)
+        self.v_ff_M[idx] = np.where(moving[:, None], unit * (step / dt)[:, None], self.v_ff_M[idx])
+        self.path.index[idx[dist - step <= 1e-9]] += 1
 
     def done(self) -> np.ndarray:
         """(N,) bool: the mission has ended (landed, or failed into a safe hold)."""

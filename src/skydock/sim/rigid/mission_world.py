@@ -467,7 +467,7 @@ class MissionWorld(RigidRecoveryWorld):
             "route_bearing_deg": float(np.degrees(self.route_bearing_rad[i])),
             "route_scale": float(self.route_scale[i]),
             "wake_gain_n": float(self.k_dw[i]),
-            "gust_sigma_n": float(self.gust_C.sigma[i, 0]) if hasattr(self.gust_C, "sigma") else None,
+            "gust_sigma_n": float(self.gust_C.sigma[i, 0]),
             "controller": getattr(self.controller, "name", "?"),
             "aborted_attempts": [
                 {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in rec.items()}
