@@ -362,13 +362,16 @@ class RecoveryLoop:
         noise: list[np.ndarray],
         cam_axis_W: np.ndarray | None = None,
         carrier_nav: tuple[np.ndarray, np.ndarray] | None = None,
+        range_gap: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[StepResult, np.ndarray]:
         """After the physics step: outcomes, sensing, estimation, gate, reward, observation.
 
         Inputs are the true states (world ENU) at the end of the step; ``noise`` is this
         step's blocks of the plan from :meth:`attach_streams`; ``carrier_nav`` optionally
         replaces the carrier's RTK deck position and telemetry velocity (N, 3) each by what the
-        child received (the mission world's link). Returns the step result
+        child received (the mission world's link); ``range_gap`` optionally replaces the range
+        sample (landing-gear gap to what the beam hits, m, and its validity, (N,) each) by the
+        world's own sensor. Returns the step result
         (without auto-reset: the world resets its own physics for ``done_rows``) and the
         success mask (for capture).
         """
@@ -411,6 +414,8 @@ class RecoveryLoop:
         mk = self.marker.step(e, cam_axis_W, w_mk, u_mk)
         true_range = np.where(on_deck, np.maximum(gap, 0.0), gap + c.terminal.carrier_agl_m)
         rng_val, rng_ok = self.range.measure(true_range, w_rng, u_rng)
+        if range_gap is not None:  # the world's own range sensor (same noise model, its geometry)
+            rng_val, rng_ok = range_gap
         est = self.estimator.update(e_rtk, self.v_M_meas - vc, mk.e_xy_m, mk.valid, mk.age_steps, rng_val, rng_ok)
         self.e_hat = est.e_hat_m
         self.gap_hat = -est.e_hat_m[:, 2]

@@ -187,6 +187,7 @@ class MissionWorld(RigidRecoveryWorld):
             n, m, self.scenario, self.geometry, self.dt, bearing, scale, start_deck_W=st["p_M"].copy()
         )
         self.route_bearing_rad, self.route_scale = bearing, scale
+        self._ranges = self._sense_ranges(st)
         self.control_steps = 0
         self.physics_steps = 0
         self._rec: dict[str, list[np.ndarray]] = {}
@@ -194,6 +195,13 @@ class MissionWorld(RigidRecoveryWorld):
         self.aborted_attempts: list[list[dict[str, Any]]] = [[] for _ in range(n)]
 
     # ------------------------------------------------------------------ sensing
+
+    def _sense_ranges(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Both range sensors' readings now: (child value, valid, carrier value, valid), m."""
+        rC_true, rM_true = self._range_truth(st)
+        rC, rC_ok = self.range_C.measure(np.nan_to_num(rC_true, nan=np.inf))
+        rM, rM_ok = self.range_M.measure(np.nan_to_num(rM_true, nan=np.inf))
+        return rC, rC_ok, rM, rM_ok
 
     def _range_truth(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """True readings of the child's downward and the carrier's upward range sensors (m; NaN: no return)."""
@@ -240,9 +248,7 @@ class MissionWorld(RigidRecoveryWorld):
         )
         self.link_MC.step(np.concatenate([pM, vM], axis=1), blocked=outage)
         self.link_CM.step(np.concatenate([pC, vC], axis=1), blocked=outage)
-        rC_true, rM_true = self._range_truth(st)
-        rC, rC_ok = self.range_C.measure(np.nan_to_num(rC_true, nan=np.inf))
-        rM, rM_ok = self.range_M.measure(np.nan_to_num(rM_true, nan=np.inf))
+        rC, rC_ok, rM, rM_ok = self._ranges  # sensed at the end of the previous step
         terminal_rows = np.isin(self.sup.phase_C, (Phase.TERMINAL, Phase.VERIFY))
         inp = MissionInputs(
             t_s=t,
@@ -295,6 +301,7 @@ class MissionWorld(RigidRecoveryWorld):
             self._physics_step(v_ref, f_gust_C, f_gust_M)
         self.control_steps += 1
         st2 = self._true_state()
+        self._ranges = self._sense_ranges(st2)  # one sensor per vehicle: the estimator's and the supervisor's
         self.loop.observe(
             a,
             st2["p_C"],
@@ -305,6 +312,7 @@ class MissionWorld(RigidRecoveryWorld):
             sensor_noise,
             st2["cam_axis"],
             carrier_nav=self._carrier_nav(dt),
+            range_gap=(self._ranges[0] - self.geometry.seated_range_child_m, self._ranges[1]),
         )
         e = st2["p_M"] - st2["p_C"]
         v_rel = st2["v_C"] - st2["v_M"]
@@ -319,7 +327,7 @@ class MissionWorld(RigidRecoveryWorld):
         )
         if capture.any():
             self._weld(np.flatnonzero(capture), seat=True)
-        self._record(t + dt, cmd, inp, rC, rC_ok, rM, rM_ok, pM, pC, st2)
+        self._record(t + dt, cmd, inp, *self._ranges, pM, pC, st2)
 
     def _note_aborts(self, before: np.ndarray, n_transitions: int) -> None:
         """Keep the terminal loop's log signatures of every attempt the supervisor just ended without docking.
