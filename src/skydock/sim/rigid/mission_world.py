@@ -294,12 +294,7 @@ class MissionWorld(RigidRecoveryWorld):
         if opened.size:
             self.release(opened)
 
-        w_gust, *sensor_noise = self.noise.take()
-        f_gust_C = self.gust_C.step(w_gust[0])
-        f_gust_M = self.gust_M.step(w_gust[1])
-        for _ in range(self._substeps()):
-            self._physics_step(v_ref, f_gust_C, f_gust_M)
-        self.control_steps += 1
+        sensor_noise = self._advance(v_ref)
         st2 = self._true_state()
         self._ranges = self._sense_ranges(st2)  # one sensor per vehicle: the estimator's and the supervisor's
         self.loop.observe(

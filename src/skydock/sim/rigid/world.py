@@ -281,12 +281,7 @@ class RigidRecoveryWorld(LoopViews):
     def step(self, action: np.ndarray) -> StepResult:
         """One control step of every pair with normalised actions (N, 3)."""
         a, v_ref_C = self.loop.command(action)
-        w_gust, *sensor_noise = self.noise.take()
-        f_gust_C = self.gust_C.step(w_gust[0])
-        f_gust_M = self.gust_M.step(w_gust[1])
-        for _ in range(self._substeps()):
-            self._physics_step(v_ref_C, f_gust_C, f_gust_M)
-        self.control_steps += 1
+        sensor_noise = self._advance(v_ref_C)
         st = self._true_state()
         bad = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         if bad != self._bad_qacc:  # MuJoCo reset the whole model: every running episode is lost
@@ -304,6 +299,16 @@ class RigidRecoveryWorld(LoopViews):
             res.obs[res.done_rows] = self.loop.obs[res.done_rows]
         self.loop.obs = res.obs
         return res
+
+    def _advance(self, v_ref_C: np.ndarray) -> list[np.ndarray]:
+        """Physics up to the next control instant with the child tracking ``v_ref_C``; returns the sensor noise."""
+        w_gust, *sensor_noise = self.noise.take()
+        f_gust_C = self.gust_C.step(w_gust[0])
+        f_gust_M = self.gust_M.step(w_gust[1])
+        for _ in range(self._substeps()):
+            self._physics_step(v_ref_C, f_gust_C, f_gust_M)
+        self.control_steps += 1
+        return sensor_noise
 
     def _physics_step(self, v_ref_C: np.ndarray, f_gust_C: np.ndarray, f_gust_M: np.ndarray) -> None:
         """Controllers, motors, rotor wrench, drag, wake and external forces of every pair (one kernel), then mj_step.
