@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "skydock.commands.core",
     "skydock.commands.learning",
     "skydock.commands.evaluate",
+    "skydock.commands.sweep",
     "skydock.commands.mission",
     "skydock.commands.render",
     "skydock.fieldlog.cli",

@@ -1,0 +1,157 @@
+"""``skydock sweep``: one-at-a-time ablation and robustness curves on common held-out episodes.
+
+Writes into the run folder: the resolved ``config.toml``, ``sweep.csv`` (one row per
+parameter x value x controller), one figure per parameter (``sweep_<param>.png``),
+``report.md`` and, last, ``metrics.json`` (schema ``skydock-sweep/1``; its presence marks
+a complete run). The sweep itself is :mod:`skydock.evaluation.sweep`; see ``docs/sweep.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from skydock.cli import add_config_arguments
+from skydock.config import SkydockConfig, load_config, to_toml
+from skydock.controllers.registry import CONTROLLER_NAMES
+from skydock.errors import SkydockError
+from skydock.evaluation.campaign import DEFAULT_BATCH
+from skydock.evaluation.sweep import (
+    ALIASES,
+    DEFAULT_EPISODES,
+    SweepParam,
+    build_grid,
+    figure_name,
+    plot_parameter,
+    run_sweep,
+    sweep_csv,
+    sweep_report,
+)
+from skydock.runio import prepare_run_dir, write_json_atomic, write_text_atomic
+from skydock.sim.worlds import WORLDS
+
+
+def parse_controllers(text: str | None) -> list[str]:
+    """``"ppo,pd"`` -> ``["ppo", "pd"]`` (every registered controller when ``None``)."""
+    if text is None:
+        return list(CONTROLLER_NAMES)
+    from skydock.commands.evaluate import parse_controller_names
+
+    return parse_controller_names(text)
+
+
+def run_sweep_to_dir(
+    cfg: SkydockConfig,
+    grid: Sequence[SweepParam],
+    controllers: Sequence[str] | Mapping[str, str],
+    out_dir: str | Path,
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = 0,
+    world: str = "terminal",
+    batch: int = DEFAULT_BATCH,
+    force: bool = False,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run the sweep and write the run folder; returns the metrics dict (with ``wall_s``, seconds)."""
+    if world not in WORLDS:
+        raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
+    if episodes < 1:
+        raise SkydockError(f"--episodes must be at least 1, got {episodes}")
+    out = prepare_run_dir(out_dir, force=force)
+    t0 = time.perf_counter()
+    write_text_atomic(out / "config.toml", to_toml(cfg))
+    metrics = run_sweep(
+        cfg, grid, controllers, episodes=episodes, seed=seed, world=world, batch=batch, progress=progress
+    )
+    write_text_atomic(out / "sweep.csv", sweep_csv(metrics))
+    figures: dict[str, str] = {}
+    for spec in metrics["grid"]:
+        figures[spec["param"]] = figure_name(spec["param"])
+        plot_parameter(metrics, spec, out / figures[spec["param"]])
+    metrics["files"] = {
+        "config": "config.toml",
+        "csv": "sweep.csv",
+        "report": "report.md",
+        "figures": figures,
+    }
+    metrics["wall_s"] = time.perf_counter() - t0
+    write_text_atomic(out / "report.md", sweep_report(metrics, figures))
+    write_json_atomic(out / "metrics.json", metrics)  # last: its presence marks a complete run
+    return metrics
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    names = parse_controllers(args.controllers)
+    if args.episodes < 1:
+        raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
+    if (Path(args.out) / "metrics.json").exists() and not args.force:
+        prepare_run_dir(args.out, force=False)  # its one-line error, before the config builds (seconds)
+    cfg = load_config(args.config, args.overrides)
+    seed = cfg.evaluation.seed if args.seed is None else args.seed
+    if seed < 0:
+        raise SkydockError(f"--seed must be at least 0, got {seed}")
+    grid = build_grid(args.params, cfg)  # every value is validated before anything runs
+    metrics = run_sweep_to_dir(
+        cfg,
+        grid,
+        names,
+        args.out,
+        episodes=args.episodes,
+        seed=seed,
+        world=args.world,
+        force=args.force,
+        progress=not args.quiet,
+    )
+    if not args.quiet:
+        print(
+            f"wrote {args.out}: {metrics['n_points']} points x {len(names)} controllers x {args.episodes} episodes "
+            f"({metrics['wall_s']:.1f} s)",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="one-at-a-time ablation/robustness sweep on common held-out episodes; metrics.json, sweep.csv, figures, report.md",
+        description="Vary one parameter at a time (all others at the config) and evaluate every controller on the "
+        "same held-out episodes at each point.",
+    )
+    add_config_arguments(p)
+    p.add_argument(
+        "--param",
+        dest="params",
+        metavar="KEY=V1,V2,...",
+        action="append",
+        default=[],
+        help="a config key or an alias and its values (repeatable); aliases: "
+        + ", ".join(ALIASES)
+        + " (default: all eight over their default values)",
+    )
+    p.add_argument(
+        "--controllers",
+        default=None,
+        help=f"comma-separated controllers (default: all, {','.join(CONTROLLER_NAMES)})",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=DEFAULT_EPISODES,
+        help="episodes per point and controller (default %(default)s)",
+    )
+    p.add_argument("--world", choices=WORLDS, default="terminal", help="simulation world (default terminal)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="campaign seed in the held-out seed space, the same at every point (default: evaluation.seed)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="run folder")
+    p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary on stderr")
+    p.set_defaults(func=_sweep)
