@@ -147,12 +147,18 @@ def test_generalized_forces_equal_the_body_wrench() -> None:
     np.testing.assert_allclose(d.qacc, qacc, rtol=1e-12, atol=1e-12 * np.abs(qacc).max())
 
 
-def test_hard_touchdown_is_reported_as_a_contact_outcome() -> None:
-    """A child driven down onto the deck at 1 m/s with the gate off lands hard: crash and contact_hard."""
+@pytest.mark.parametrize("tau_s", [0.16, 0.32])
+def test_hard_touchdown_is_reported_as_a_contact_outcome(tau_s: float) -> None:
+    """A child driven down onto the deck at 1 m/s with the gate off lands hard: contact_hard, whatever its tuning.
+
+    (The episode's outcome is the loop's 20 Hz classification of the state after the impact:
+    CRASH or, if the child is sampled slow in the seated corridor after the bounce, SUCCESS.)
+    """
     from skydock.config import with_overrides
 
     cfg = with_overrides(SkydockConfig(), {"rigid_world.gate_enabled": False})
     w = RigidRecoveryWorld(1, cfg, seed=0, difficulty=0.0)
+    w.set_child_response(np.arange(1), np.array([tau_s]))
     w.seat_child(np.arange(1))
     w.qpos[0, 1, 2] += 1.0
     w.qvel[0, 1, 2] = -1.2
@@ -163,5 +169,6 @@ def test_hard_touchdown_is_reported_as_a_contact_outcome() -> None:
         if res.done_rows.size:
             outcome, fields = int(res.episodes["outcome"][0]), res.episodes
             break
-    assert outcome == Outcome.CRASH
-    assert fields["contact_hard"][0] == 1.0 and fields["impact_speed_m_s"][0] > 0.35
+    assert outcome in (Outcome.CRASH, Outcome.SUCCESS)
+    assert fields["length_s"][0] < 1.2  # ended at the touchdown
+    assert fields["contact_hard"][0] == 1.0 and fields["impact_speed_m_s"][0] > 0.5

@@ -122,6 +122,13 @@ class ControlDebug:
     allocation: Allocation
 
 
+def nominal_row_gains(cfg: FlightControlConfig) -> np.ndarray:
+    """The per-row gains of the config (``kernels.R_*`` layout): velocity P (x, y, z) in 1/s, velocity I
+    (x, y, z) in 1/s^2, roll/pitch attitude P in 1/s."""
+    c = cfg
+    return np.array([c.vel_p_xy, c.vel_p_xy, c.vel_p_z, c.vel_i_xy, c.vel_i_xy, c.vel_i_z, c.att_p_rp])
+
+
 def controller_gains(params: VehicleParams, cfg: FlightControlConfig, mixer: Mixer) -> np.ndarray:
     """The gains and limits of one airframe as the kernels' float64 vector (``kernels.G_*`` layout)."""
     c = cfg
@@ -143,7 +150,6 @@ def controller_gains(params: VehicleParams, cfg: FlightControlConfig, mixer: Mix
     G[kn.G_ACC_XY] = c.acc_xy_max_m_s2
     G[kn.G_ACC_DOWN] = c.acc_down_max_m_s2
     G[kn.G_ACC_UP] = c.acc_up_max_m_s2
-    G[kn.G_KP_XY] = max(c.vel_p_xy, 1e-6)
     G[kn.G_ATT_RP] = c.att_p_rp
     G[kn.G_ATT_YAW] = c.att_p_yaw
     G[kn.G_YAW_W] = c.yaw_weight
@@ -160,7 +166,9 @@ class CascadedController:
     ``update(p_W, v_W, q_WB, omega_B, v_ref_W, yaw_ref, dt)`` returns rotor speed
     commands ``(N, n_rotors)`` in rad/s within ``[omega_min, omega_max]``.
 
-    State (integrators, filters, last inputs, saturation flags) lives in ``state``
+    The velocity-loop P and I gains are per row (``row_gains``, (N, ``kernels.N_ROW_GAINS``),
+    initially the config's; :meth:`scale_velocity_loop` changes them), everything else is
+    the airframe's. State (integrators, filters, last inputs, saturation flags) lives in ``state``
     (N, ``kernels.N_STATE``) and ``flags`` (N, ``kernels.N_FLAGS``); ``vel_int``,
     ``rate_int``, ``v_prev``, ``acc_f``, ``omega_prev``, ``alpha_f``, ``fresh``,
     ``sat_pos`` and ``sat_neg`` are views into them (modify in place).
@@ -175,8 +183,9 @@ class CascadedController:
         self.mass_kg = params.mass_kg
         self.g = params.gravity_m_s2
         self.gains = controller_gains(params, cfg, self.mixer)
-        # state
         n, nr = self.n, params.n_rotors
+        self.row_gains = np.tile(nominal_row_gains(cfg), (n, 1))
+        # state
         self.state = np.zeros((n, kn.N_STATE))
         self.flags = np.zeros((n, kn.N_FLAGS), dtype=bool)
         self.vel_int = self.state[:, kn.S_VEL_INT : kn.S_VEL_INT + 3]
@@ -209,6 +218,25 @@ class CascadedController:
         self.flags[sel] = False
         self.fresh[sel] = True
 
+    def scale_velocity_loop(self, idx: np.ndarray | slice, k_xy: np.ndarray | float, k_z: np.ndarray | float) -> None:
+        """Velocity loop of rows ``idx`` time-scaled by ``k`` per axis group: P = k P_nominal, I = k^2 I_nominal.
+
+        Scaling P by k and I by k^2 keeps the PI loop's damping (``P / (2 sqrt(I))`` around an
+        ideal inner loop) and makes its step response about k times faster. A horizontal loop
+        made faster than nominal (``k_xy > 1``) also gets its roll/pitch attitude P scaled by
+        ``k_xy``: the attitude loop must stay ~2.5x faster than the velocity loop, else the
+        horizontal response overshoots (24 % at k = 1.9 with the nominal attitude gain).
+        """
+        nom = nominal_row_gains(self.cfg)
+        kx = np.asarray(k_xy, dtype=np.float64).reshape(-1, 1)
+        kz = np.asarray(k_z, dtype=np.float64).reshape(-1)
+        g = self.row_gains
+        g[idx, kn.R_VEL_P : kn.R_VEL_P + 2] = kx * nom[kn.R_VEL_P : kn.R_VEL_P + 2]
+        g[idx, kn.R_VEL_P + 2] = kz * nom[kn.R_VEL_P + 2]
+        g[idx, kn.R_VEL_I : kn.R_VEL_I + 2] = kx * kx * nom[kn.R_VEL_I : kn.R_VEL_I + 2]
+        g[idx, kn.R_VEL_I + 2] = kz * kz * nom[kn.R_VEL_I + 2]
+        g[idx, kn.R_ATT_RP] = np.maximum(kx[:, 0], 1.0) * nom[kn.R_ATT_RP]
+
     def hover_omega(self) -> np.ndarray:
         """Rotor speeds (N, n_rotors) of exact hover."""
         return np.full((self.n, self.n_rotors), self.params.omega_hover_rad_s)
@@ -218,6 +246,7 @@ class CascadedController:
         c = self.cfg
         return (
             self.gains,
+            self.row_gains,
             self.J,
             self.mixer.A_k,
             self.mixer.B_k,
@@ -253,7 +282,7 @@ class CascadedController:
         """
         n = self.n
         dt = float(dt)
-        G, J, A, B, st, fl, dbg, om, wr, mi, sa, a_v, a_w = self.kernel_args(dt)
+        G, RG, J, A, B, st, fl, dbg, om, wr, mi, sa, a_v, a_w = self.kernel_args(dt)
         kn.controller_kernel(
             kn.rows(p_W, n, 3),
             kn.rows(v_W, n, 3),
@@ -269,6 +298,7 @@ class CascadedController:
             a_v,
             a_w,
             G,
+            RG,
             J,
             A,
             B,

@@ -58,8 +58,8 @@ _EPS = 1e-12  # mixer: smallest |d| that counts as a desaturation direction
 _RATE_I_REF = math.radians(400.0)  # PX4's I-factor reference rate
 
 # controller gains and limits, a float64 vector
-G_VEL_P = 0  # 3: velocity P (x, y, z)
-G_VEL_I = 3  # 3
+G_VEL_P = 0  # 3: nominal velocity P (x, y, z); the kernels use the per-row gains (R_VEL_P)
+G_VEL_I = 3  # 3: nominal velocity I (R_VEL_I)
 G_VEL_D = 6  # 3
 G_VEL_INT_LIM = 9  # 3
 G_POS_P = 12  # 3
@@ -75,15 +75,20 @@ G_VEL_MAX_Z = 31
 G_ACC_XY = 32
 G_ACC_DOWN = 33
 G_ACC_UP = 34
-G_KP_XY = 35  # max(vel_p_xy, 1e-6): tracking anti-windup gain
-G_ATT_RP = 36
-G_ATT_YAW = 37
-G_YAW_W = 38
-G_RATE_INT_LIM = 39
-G_U_MIN = 40  # mixer bounds on omega^2
-G_U_MAX = 41
-G_TOL = 42  # 4: saturation-flag tolerance per wrench axis
-N_GAINS = 46
+G_ATT_RP = 35  # nominal roll/pitch attitude P; the kernels use R_ATT_RP
+G_ATT_YAW = 36
+G_YAW_W = 37
+G_RATE_INT_LIM = 38
+G_U_MIN = 39  # mixer bounds on omega^2
+G_U_MAX = 40
+G_TOL = 41  # 4: saturation-flag tolerance per wrench axis
+N_GAINS = 45
+
+# per-row gains, (N, N_ROW_GAINS) float64: the world sets them per episode (velocity-response time constant)
+R_VEL_P = 0  # 3: velocity P (x, y, z), 1/s
+R_VEL_I = 3  # 3: velocity I (x, y, z), 1/s^2
+R_ATT_RP = 6  # roll/pitch attitude P, 1/s
+N_ROW_GAINS = 7
 
 # controller state, (N, N_STATE) float64
 S_VEL_INT = 0
@@ -399,8 +404,11 @@ def mixer_kernel(W, A, B, lo, hi, tol, omega, wrench, miss, sat):
 
 
 @_jit
-def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, omega, wrench, miss, sat):
+def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss, sat):
     """One update of the cascaded controller (see flight_control) for every row of the inputs ``X`` (N, N_X).
+
+    ``G`` holds the airframe's gains and limits, ``RG`` (N, N_ROW_GAINS) each row's velocity-loop and
+    roll/pitch attitude gains.
 
     Writes the rotor speed commands to ``omega`` (N, n), the mixer result to ``wrench``,
     ``miss``, ``sat``, the intermediate signals to ``dbg`` and updates the state ``st``, ``fl``.
@@ -435,9 +443,9 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, om
 
         # 2. velocity PID (world)
         e0, e1, e2 = vr0 - X[i, X_V], vr1 - X[i, X_V + 1], vr2 - X[i, X_V + 2]
-        r0 = G[G_VEL_P] * e0 + st[i, S_VEL_INT] - G[G_VEL_D] * st[i, S_ACC_F]
-        r1 = G[G_VEL_P + 1] * e1 + st[i, S_VEL_INT + 1] - G[G_VEL_D + 1] * st[i, S_ACC_F + 1]
-        r2 = G[G_VEL_P + 2] * e2 + st[i, S_VEL_INT + 2] - G[G_VEL_D + 2] * st[i, S_ACC_F + 2]
+        r0 = RG[i, R_VEL_P] * e0 + st[i, S_VEL_INT] - G[G_VEL_D] * st[i, S_ACC_F]
+        r1 = RG[i, R_VEL_P + 1] * e1 + st[i, S_VEL_INT + 1] - G[G_VEL_D + 1] * st[i, S_ACC_F + 1]
+        r2 = RG[i, R_VEL_P + 2] * e2 + st[i, S_VEL_INT + 2] - G[G_VEL_D + 2] * st[i, S_ACC_F + 2]
         if has_ff:
             r0, r1, r2 = r0 + X[i, X_A_FF], r1 + X[i, X_A_FF + 1], r2 + X[i, X_A_FF + 2]
         s = min(1.0, G[G_ACC_XY] / max(math.sqrt(r0 * r0 + r1 * r1), 1e-12))
@@ -460,7 +468,7 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, om
         X[i, X_Z], X[i, X_Z + 1], X[i, X_Z + 2] = z0, z1, z2
 
         # velocity integrator with anti-windup (uses the limits of this step)
-        k_aw = 2.0 / G[G_KP_XY]
+        k_aw = 2.0 / max(RG[i, R_VEL_P], 1e-6)
         ei0 = e0 - k_aw * (r0 - ap0)
         ei1 = e1 - k_aw * (r1 - ap1)
         up_sat = (r2 > G[G_ACC_UP]) or fl[i, F_SAT_POS]
@@ -469,7 +477,7 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, om
         for j in range(3):
             ej = ei0 if j == 0 else (ei1 if j == 1 else ei2)
             lim = G[G_VEL_INT_LIM + j]
-            st[i, S_VEL_INT + j] = _clip(st[i, S_VEL_INT + j] + G[G_VEL_I + j] * ej * dt, -lim, lim)
+            st[i, S_VEL_INT + j] = _clip(st[i, S_VEL_INT + j] + RG[i, R_VEL_I + j] * ej * dt, -lim, lim)
 
         d = dbg
         d[i, D_V_REF], d[i, D_V_REF + 1], d[i, D_V_REF + 2] = vr0, vr1, vr2
@@ -486,7 +494,7 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, om
             X[i, X_Q], X[i, X_Q + 1], X[i, X_Q + 2], X[i, X_Q + 3],
             dbg[i, D_Q_SP], dbg[i, D_Q_SP + 1], dbg[i, D_Q_SP + 2], dbg[i, D_Q_SP + 3],
             X[i, X_Z], X[i, X_Z + 1], X[i, X_Z + 2], X[i, X_Z_SP], X[i, X_Z_SP + 1], X[i, X_Z_SP + 2],
-            G[G_ATT_RP], G[G_ATT_YAW], G[G_YAW_W],
+            RG[i, R_ATT_RP], G[G_ATT_YAW], G[G_YAW_W],
         )  # fmt: skip
         dbg[i, D_RATE_SP] = _clip(rs0, -G[G_RATE_MAX], G[G_RATE_MAX])
         dbg[i, D_RATE_SP + 1] = _clip(rs1, -G[G_RATE_MAX + 1], G[G_RATE_MAX + 1])
@@ -533,7 +541,8 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, om
 
 @_jit
 def controller_kernel(
-    p, v, q, w, v_ref, yaw, p_ref, a_ff, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, omega, wrench, miss, sat
+    p, v, q, w, v_ref, yaw, p_ref, a_ff, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss,
+    sat,
 ):  # fmt: skip
     """:func:`_control_batch` with the inputs given as (N, ·) arrays."""
     X = np.empty((p.shape[0], N_X))
@@ -548,7 +557,7 @@ def controller_kernel(
         for j in range(4):
             X[i, X_Q + j] = q[i, j]
         X[i, X_YAW] = yaw[i]
-    _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, J, A, B, st, fl, dbg, omega, wrench, miss, sat)
+    _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss, sat)
 
 
 @_jit
@@ -654,9 +663,9 @@ def world_physics_step(
     qfrc,
     dt,
     # carrier: controller (gains, inertia, mixer, state, flags, debug, mixer outputs), vehicle, motor state
-    GM, JM, AM, BM, stM, flM, dbgM, cmdM, wrM, miM, saM, a_vM, a_wM, VM, posM, spinM, omegaM,
+    GM, RGM, JM, AM, BM, stM, flM, dbgM, cmdM, wrM, miM, saM, a_vM, a_wM, VM, posM, spinM, omegaM,
     # child
-    GC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC, a_vC, a_wC, VC, posC, spinC, omegaC,
+    GC, RGC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC, a_vC, a_wC, VC, posC, spinC, omegaC,
     # references and external forces
     v_M0, p_ref_M, v_ref_C, armed_C, f_gust_M, f_trim_M, f_gust_C, f_extra_C, k_dw,
     deck_height, seat_height, two_sigma_r2, h0, lateral_fraction, wake_down,
@@ -700,8 +709,8 @@ def world_physics_step(
         XM[i, X_YAW] = 0.0
         XC[i, X_YAW] = 0.0
     yes, no = n >= 0, n < 0  # flags as values, not literals (one compiled callee)
-    _control_batch(XM, yes, no, dt, a_vM, a_wM, GM, JM, AM, BM, stM, flM, dbgM, cmdM, wrM, miM, saM)
-    _control_batch(XC, no, no, dt, a_vC, a_wC, GC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC)
+    _control_batch(XM, yes, no, dt, a_vM, a_wM, GM, RGM, JM, AM, BM, stM, flM, dbgM, cmdM, wrM, miM, saM)
+    _control_batch(XC, no, no, dt, a_vC, a_wC, GC, RGC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC)
     # motors, rotor wrench and drag
     _lag_batch(omegaM, cmdM, armed_C, no, VM)
     _lag_batch(omegaC, cmdC, armed_C, yes, VC)

@@ -14,6 +14,11 @@ as in the terminal simulator. A capture switches the weld equality of that pair 
 The 50 ms control period is not a whole number of 4 ms physics steps (12.5): control
 runs at the first physics step at or after each control instant (12 or 13 steps).
 
+Per episode the child's velocity loop is tuned to the sampled response time constant
+``tau_s`` (the paper's 0.16-0.32 s): gain scales from the calibrated
+:func:`~skydock.sim.rigid.response.child_velocity_response` table (the mission world keeps
+the child's nominal tuning: one vehicle, one tune).
+
 Frames: world ENU z up, body FLU; the autonomy sees each pair in its own frame, whose
 origin is the pair's grid cell. ``p_M`` is the deck centre (carrier CoM + R_M (0, 0,
 deck height)); ``p_C`` the child's landing-gear reference point (CoM minus the seated
@@ -30,6 +35,7 @@ import numpy as np
 
 from skydock.config import SkydockConfig
 from skydock.disturbances import OUProcess
+from skydock.errors import ConfigError
 from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher
 from skydock.sim.recovery_loop import (
     SENSOR_COMPONENTS,
@@ -43,6 +49,7 @@ from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.contacts import ContactMonitor
 from skydock.sim.rigid.flight_control import CascadedController
 from skydock.sim.rigid.model import build_mjcf
+from skydock.sim.rigid.response import child_velocity_response
 from skydock.sim.rigid.rigid_body import quat_to_rotmat
 from skydock.sim.rigid.vehicles import VehicleParams, carrier_params, child_params
 
@@ -113,6 +120,9 @@ class RigidRecoveryWorld(LoopViews):
         rc = self.rigid
         self.ctrl_M = CascadedController(self.pM, rc.control_carrier, n_envs)
         self.ctrl_C = CascadedController(self.pC, rc.control_child, n_envs)
+        self.response_C = child_velocity_response(rc, self.physics_dt)
+        self.tau_C = np.full(n_envs, np.nan)  # target velocity-response time constant of each row's child, s
+        self._check_response_range()
         self.omega_M = np.zeros((n_envs, self.pM.n_rotors))
         self.omega_C = np.zeros((n_envs, self.pC.n_rotors))
         gust = self.cfg.disturbances.gust
@@ -142,6 +152,19 @@ class RigidRecoveryWorld(LoopViews):
             wake.direction == "down",
         )
         self.seed(seed)
+
+    def _check_response_range(self) -> None:
+        lo, hi = self.response_C.tau_range_s
+        ic = self.cfg.initial
+        for key, v in (
+            ("time_constant_min_s", ic.time_constant_min_s),
+            ("time_constant_max_s", ic.time_constant_max_s),
+        ):
+            if not lo <= v <= hi:
+                raise ConfigError(
+                    f"initial.{key} = {v}: the rigid world's child realises velocity-response time constants "
+                    f"of {lo:.3f}-{hi:.3f} s only"
+                )
 
     # ------------------------------------------------------------------ MuJoCo views
 
@@ -236,11 +259,22 @@ class RigidRecoveryWorld(LoopViews):
         self.omega_C[idx] = self.pC.omega_hover_rad_s
         self.ctrl_M.reset(idx)
         self.ctrl_C.reset(idx)
+        self.set_child_response(idx, sc.tau_s)
         self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
         self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
         mujoco.mj_forward(self.model, self.data)
         st = self._true_state()
         self.loop.reset_rows(idx, st["p_C"][idx], st["v_C"][idx], st["p_M"][idx], st["v_M"][idx], st["tilt"][idx])
+
+    def set_child_response(self, rows: np.ndarray, tau_s: np.ndarray) -> None:
+        """Tune the velocity loop of the children of ``rows`` to the step-response time constants ``tau_s`` (s).
+
+        ``tau_s`` is the 63 % rise time of a small velocity step from hover, horizontal and
+        vertical alike (the paper's first-order response time constant).
+        """
+        k_xy, k_z = self.response_C.scales_for(tau_s)
+        self.ctrl_C.scale_velocity_loop(rows, k_xy, k_z)
+        self.tau_C[rows] = tau_s
 
     # ------------------------------------------------------------------ state
 
