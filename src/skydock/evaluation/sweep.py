@@ -592,8 +592,12 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
         )
         unsafe = np.array([m["unsafe_contacts"] for m in ms])
         worst_unsafe = max(worst_unsafe, int(unsafe.max(initial=0)))
-        if categorical:
+        if categorical:  # few points: print the numbers too
+            for xi, r in zip(x, rate):
+                ax.annotate(f"{r:.1f}", (xi, r), xytext=(5, 0), textcoords="offset points", va="center", fontsize=7)
             bx.bar(x, unsafe, width=step * 0.9, color=color, alpha=0.85, label=name)
+            for xi, u in zip(x, unsafe):
+                bx.annotate(str(int(u)), (xi, u), xytext=(0, 2), textcoords="offset points", ha="center", fontsize=7)
         else:
             bx.plot(x, unsafe, color=color, marker=marker, ms=5, lw=1.2, label=name)
     # Zoom on the data (CI included), so small differences stay visible; never past 0-100 %.
@@ -604,7 +608,7 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
     ax.yaxis.set_major_formatter(PercentFormatter(decimals=1 if hi_all - lo_all < 5 else 0))
     ax.set_ylabel("success (95 % Wilson CI)" + ("\n[y axis zoomed]" if y1 - y0 < 90 else ""))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=min(4, len(names)), loc="best", framealpha=0.85)
+    ax.legend(fontsize=8, ncol=min(6, len(names)), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
 
     cfg_vals = [spec["config_values"][k] for k in spec["keys"]]  # not the fixed keys (e.g. a spread)
     if categorical:
@@ -636,16 +640,16 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
         bx.set_xticks(xs, list(spec["labels"]))
         margin = 0.06 * span
         bx.set_xlim(xs.min() - margin, xs.max() + margin)
-    bx.set_ylim(-0.05 * max(1, worst_unsafe), 1.15 * max(1, worst_unsafe))
+    bx.set_ylim(-0.05 * max(1, worst_unsafe), 1.22 * max(1, worst_unsafe))
     bx.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=4))
     crash = metrics.get("unsafe_contact_source") == UNSAFE_FROM_CRASH
     bx.set_ylabel(f"unsafe contacts{' (crashes)' if crash else ''}\nof {metrics['episodes']} episodes")
     bx.grid(alpha=0.3)
     keys = ", ".join(spec["keys"])
     bx.set_xlabel(f"{spec['param']}" + (f"  ({keys})" if spec["alias"] or len(spec["keys"]) > 1 else ""))
-    ax.set_title(
+    fig.suptitle(
         f"{spec['param']}: one-at-a-time sweep, {metrics['world']} world, {metrics['episodes']} common episodes "
-        f"per point\nothers at the config; config: {_config_text(spec)}",
+        f"per point\nevery other value at the config; config: {_config_text(spec)}",
         fontsize=10,
     )
     fig.tight_layout()
