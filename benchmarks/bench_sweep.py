@@ -1,0 +1,92 @@
+"""Sweep wall time: the default grid x 4 controllers x 500 episodes in the terminal world.
+
+Target: under 10 min on a 2-core machine. Runs what ``skydock sweep`` runs (grid validation,
+the sweep, sweep.csv, one figure per parameter, report.md, metrics.json) and prints JSON.
+
+    .venv/bin/python benchmarks/bench_sweep.py [--episodes 500] [--out DIR]
+
+Controllers: ppo, pd, teacher and a fourth registered controller if there is one; else the
+teacher runs a second time under the name ``teacher_repeat`` (said in the JSON), so the
+episode count is that of four controllers. The default grid has 5 values for each of five
+parameters and 2 for each of three booleans: 31 points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from skydock.bench import machine_info
+from skydock.commands.sweep import run_sweep_to_dir
+from skydock.config import SkydockConfig
+from skydock.controllers.registry import CONTROLLER_NAMES
+from skydock.evaluation.sweep import build_grid, sweep_points
+
+TARGET_S = 600.0
+BASE_CONTROLLERS = ("ppo", "pd", "teacher")
+
+
+def controllers() -> tuple[dict[str, str], str]:
+    """Column name -> registry name, and how the fourth controller was chosen."""
+    kinds = {n: n for n in BASE_CONTROLLERS if n in CONTROLLER_NAMES}
+    extra = [n for n in CONTROLLER_NAMES if n not in kinds]
+    if extra:
+        kinds[extra[0]] = extra[0]
+        return kinds, f"fourth controller: {extra[0]}"
+    kinds["teacher_repeat"] = "teacher"
+    return kinds, "no fourth registered controller: the teacher runs twice (teacher, teacher_repeat)"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=None, help="keep the run folder here (default: a temporary one)")
+    ap.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    args = ap.parse_args()
+
+    kinds, note = controllers()
+    out = args.out if args.out is not None else Path(tempfile.mkdtemp(prefix="bench_sweep_"))
+    t0 = time.perf_counter()
+    cfg = SkydockConfig()
+    grid = build_grid([], cfg)
+    t_grid = time.perf_counter() - t0
+    try:
+        m = run_sweep_to_dir(
+            cfg, grid, kinds, out, episodes=args.episodes, seed=args.seed, force=True, progress=args.progress
+        )
+    finally:
+        if args.out is None:
+            shutil.rmtree(out, ignore_errors=True)
+    total = time.perf_counter() - t0
+    points = len(sweep_points(grid))
+    episodes = points * len(kinds) * args.episodes
+    slowest = max(m["points"], key=lambda r: r["wall_s"])
+    report = {
+        "benchmark": "sweep_default_grid",
+        "machine": machine_info(),
+        "world": m["world"],
+        "parameters": [p.name for p in grid],
+        "points": points,
+        "controllers": kinds,
+        "controllers_note": note,
+        "episodes_per_point_and_controller": args.episodes,
+        "episodes": episodes,
+        "grid_validation_s": round(t_grid, 3),
+        "simulation_s": round(m["sweep_wall_s"], 3),
+        "wall_s": round(total, 3),
+        "episodes_per_s": round(episodes / total, 1),
+        "slowest_point": {"param": slowest["param"], "value": slowest["label"], "wall_s": round(slowest["wall_s"], 3)},
+        "out": str(out) if args.out is not None else None,
+        "target_s": TARGET_S,
+        "meets_target": total < TARGET_S,
+    }
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
