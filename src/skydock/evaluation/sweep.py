@@ -45,6 +45,7 @@ import numpy as np
 from skydock.config import SkydockConfig, parse_overrides, with_overrides
 from skydock.config_base import get_value, iter_params
 from skydock.controllers.base import Controller
+from skydock.controllers.registry import make_controller
 from skydock.errors import SkydockError
 from skydock.evaluation.campaign import CRN_FIELDS, DEFAULT_BATCH, EpisodeTable, evaluate_controllers
 from skydock.evaluation.metrics import outcome_counts, wilson_interval
@@ -355,12 +356,6 @@ ControllerFactory = Callable[[str, SkydockConfig], Controller]
 PointCallback = Callable[[SweepPoint, SkydockConfig, Mapping[str, EpisodeTable]], None]
 
 
-def _default_factory(name: str, cfg: SkydockConfig) -> Controller:
-    from skydock.controllers.registry import make_controller
-
-    return make_controller(name, cfg)
-
-
 def run_sweep(
     cfg: SkydockConfig,
     grid: Sequence[SweepParam],
@@ -388,7 +383,7 @@ def run_sweep(
     kinds = dict(controllers) if isinstance(controllers, Mapping) else {n: n for n in controllers}
     if not kinds:
         raise SkydockError("no controllers to sweep")
-    make = factory if factory is not None else _default_factory
+    make = factory if factory is not None else make_controller
     difficulty = float(cfg.evaluation.difficulty if difficulty is None else difficulty)
     points = sweep_points(grid)
     results: list[dict[str, Any]] = []
@@ -561,7 +556,7 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
     xs = np.arange(len(values), dtype=float) if categorical else np.asarray(values, dtype=float)
     span = 1.0 if categorical else float(np.ptp(xs)) or 1.0
     # Dodge the controllers sideways so their whiskers do not hide each other.
-    step = (0.12 if categorical else 0.018 * span) * (4 / max(4, len(names)))
+    step = (0.17 if categorical else 0.018 * span) * (4 / max(4, len(names)))
     offsets = (np.arange(len(names)) - (len(names) - 1) / 2) * step
 
     fig = Figure(figsize=(8.0, 6.2))
@@ -608,8 +603,6 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
     ax.yaxis.set_major_formatter(PercentFormatter(decimals=1 if hi_all - lo_all < 5 else 0))
     ax.set_ylabel("success (95 % Wilson CI)" + ("\n[y axis zoomed]" if y1 - y0 < 90 else ""))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=min(6, len(names)), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
-
     cfg_vals = [spec["config_values"][k] for k in spec["keys"]]  # not the fixed keys (e.g. a spread)
     if categorical:
         cfg_v = cfg_vals[0] if all(v == cfg_vals[0] for v in cfg_vals) else None
@@ -621,25 +614,21 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
         bx.set_xlim(xs[0] - 0.5, xs[-1] + 0.5)
     else:
         nums = [float(v) for v in cfg_vals if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        ticks = list(spec["labels"])
         if nums and max(nums) > min(nums):
             for a in (ax, bx):
-                a.axvspan(min(nums), max(nums), color="0.5", alpha=0.10, lw=0)
-            ax.text(
-                min(nums),
-                0.985,
-                " config range",
-                transform=ax.get_xaxis_transform(),
-                va="top",
-                fontsize=8,
-                color="0.35",
-            )
+                a.axvspan(
+                    min(nums), max(nums), color="0.5", alpha=0.12, lw=0, label="config range" if a is ax else None
+                )
         elif nums:
             for a in (ax, bx):
-                a.axvline(nums[0], color="0.45", ls=":", lw=1.2)
-            ax.text(nums[0], 0.985, " config", transform=ax.get_xaxis_transform(), va="top", fontsize=8, color="0.35")
-        bx.set_xticks(xs, list(spec["labels"]))
+                a.axvline(nums[0], color="0.45", ls=":", lw=1.2, label="config value" if a is ax else None)
+            ticks = [f"{lab}\n(config)" if float(v) == nums[0] else lab for v, lab in zip(values, ticks)]
+        bx.set_xticks(xs, ticks)
         margin = 0.06 * span
         bx.set_xlim(xs.min() - margin, xs.max() + margin)
+    ncol = min(6, len(names) + 1)
+    ax.legend(fontsize=8, ncol=ncol, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     bx.set_ylim(-0.05 * max(1, worst_unsafe), 1.22 * max(1, worst_unsafe))
     bx.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=4))
     crash = metrics.get("unsafe_contact_source") == UNSAFE_FROM_CRASH
