@@ -68,7 +68,10 @@ def test_fused_world_step_equals_the_public_functions() -> None:
     # reference: the same step from the public functions
     cM, cC = copy.deepcopy(w.ctrl_M), copy.deepcopy(w.ctrl_C)
     p_ref = w.p_ref_M + w.v_M0 * h
-    cmd_M = cM.update(qM[:, :3], vM[:, :3], qM[:, 3:], vM[:, 3:], w.v_M0, 0.0, h, p_ref_W=p_ref)
+    att_off = w.osc_amp_cmd * np.sin(w.osc_w[:, None] * w.osc_t[:, None] + w.osc_phase_cmd)  # carrier wobble
+    assert np.abs(att_off).max() > 1e-3
+    osc_t = w.osc_t + h
+    cmd_M = cM.update(qM[:, :3], vM[:, :3], qM[:, 3:], vM[:, 3:], w.v_M0, 0.0, h, p_ref_W=p_ref, att_offset=att_off)
     cmd_C = cC.update(qC[:, :3], vC[:, :3], qC[:, 3:], vC[:, 3:], v_ref_C, 0.0, h)
     cmd_C[~w.child_armed] = 0.0
     om_M = motor_lag_step(w.omega_M, cmd_M, w.pM, h)
@@ -94,6 +97,7 @@ def test_fused_world_step_equals_the_public_functions() -> None:
     np.testing.assert_allclose(w.omega_C, om_C, rtol=1e-14)
     assert np.all(w.omega_C[1] < omega_C0[1])  # the disarmed child spins down towards idle
     np.testing.assert_allclose(w.p_ref_M, p_ref, rtol=1e-15)
+    np.testing.assert_array_equal(w.osc_t, osc_t)
     np.testing.assert_allclose(w.ctrl_M.state, cM.state, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(w.ctrl_C.state, cC.state, rtol=1e-12, atol=1e-14)
     dM, dC = w.ctrl_M.debug, cM.debug

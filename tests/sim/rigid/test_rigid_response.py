@@ -1,4 +1,5 @@
-"""Per-episode closed-loop responses realised in the MuJoCo world: the child's velocity time constant."""
+"""Per-episode closed-loop responses realised in the MuJoCo world: the child's velocity time constant, the
+carrier's attitude oscillation."""
 
 from __future__ import annotations
 
@@ -99,3 +100,69 @@ def test_unrealisable_time_constant_range_is_a_config_error() -> None:
     cfg = with_overrides(SkydockConfig(), {"initial.time_constant_max_s": 0.9})
     with pytest.raises(ConfigError, match=r"initial\.time_constant_max_s"):
         RigidRecoveryWorld(1, cfg)
+
+
+# --------------------------------------------------------------------------- carrier attitude oscillation
+
+AMP_TOL = 0.10  # achieved amplitude within 10 % of the sampled one (or 0.05 deg)
+FREQ_TOL_HZ = 0.2
+PHASE_TOL_RAD = np.radians(15.0)
+
+
+def _fit_sine(t: np.ndarray, y: np.ndarray, f_hz: float) -> tuple[float, float, float]:
+    """Least-squares ``c + d t + A sin(2 pi f t + phase)``: (A, phase, c)."""
+    w = 2.0 * np.pi * f_hz
+    X = np.stack([np.sin(w * t), np.cos(w * t), np.ones_like(t), t], axis=1)
+    a, b, c, _ = np.linalg.lstsq(X, y, rcond=None)[0]
+    return float(np.hypot(a, b)), float(np.arctan2(b, a)), float(c)
+
+
+def _dominant_freq(t: np.ndarray, y: np.ndarray) -> float:
+    """Frequency (Hz) of the largest fitted sinusoid on a 0.01 Hz grid over 0.5-10 Hz (least-squares periodogram)."""
+    grid = np.arange(0.5, 10.0, 0.01)
+    return float(grid[np.argmax([_fit_sine(t, y, f)[0] for f in grid])])
+
+
+def test_carrier_tilt_oscillates_at_the_sampled_frequency_and_amplitude() -> None:
+    """Roll and pitch of the MuJoCo carrier, as the loop senses them: the sampled sinusoid from the episode start."""
+    deg = np.pi / 180.0
+    freq = np.array([2.0, 3.3, 5.0, 4.2])
+    amp = deg * np.array([[1.5, 0.5], [0.8, 1.5], [1.5, 1.5], [1.0, 1.0]])
+    phase = np.array([[0.3, 2.0], [4.0, 1.0], [0.0, 0.5 * np.pi], [1.0, -2.0]])
+    w = _quiet_world(4)
+    static = np.array([2.0 * deg, -1.0 * deg])  # row 3 also leans into a steady force (the static trim)
+    w.set_carrier_trim(np.array([3]), static[None])
+    w.set_carrier_oscillation(np.arange(4), amp, freq, phase)
+    steps = round(4.0 / w.physics_dt)
+    zero = np.zeros((4, 3))
+    t = w.physics_dt * np.arange(1, steps + 1)
+    tilt = np.empty((steps, 4, 2))
+    for k in range(steps):
+        w._physics_step(zero, zero, zero)
+        tilt[k] = w._true_state()["tilt"]
+    np.testing.assert_allclose(w.osc_t, t[-1], rtol=1e-12)  # time since the episode start
+    late = t >= 1.0  # after the start transient
+    for i in range(4):
+        for j in range(2):
+            y = tilt[late, i, j]
+            f_meas = _dominant_freq(t[late], y)
+            assert abs(f_meas - freq[i]) < FREQ_TOL_HZ, (i, j, f_meas)
+            a_meas, ph_meas, mean = _fit_sine(t[late], y, freq[i])
+            assert abs(a_meas - amp[i, j]) < max(AMP_TOL * amp[i, j], 0.05 * deg), (i, j, a_meas / deg)
+            dph = np.angle(np.exp(1j * (ph_meas - phase[i, j])))
+            assert abs(dph) < PHASE_TOL_RAD, (i, j, dph)
+            expected_mean = static[j] if i == 3 else 0.0  # the static trim (still settling: position hold)
+            assert abs(mean - expected_mean) < 0.3 * deg, (i, j, mean / deg)
+
+
+def test_episodes_sample_the_carrier_oscillation() -> None:
+    """Resets give each row its episode's oscillation (amplitude 0 at difficulty 0: no setpoint offset)."""
+    cfg = SkydockConfig()
+    w = RigidRecoveryWorld(8, cfg, seed=6, difficulty=1.0)
+    cm = cfg.carrier
+    assert np.all((w.tilt_osc_freq_hz >= cm.tilt_osc_freq_min_hz) & (w.tilt_osc_freq_hz <= cm.tilt_osc_freq_max_hz))
+    assert np.all(w.tilt_osc_amp <= np.radians(cm.tilt_osc_amplitude_max_deg)) and w.tilt_osc_amp.max() > 0
+    np.testing.assert_array_equal(w.osc_t, 0.0)
+    assert np.all((w.osc_amp_cmd > 0.0) == (w.tilt_osc_amp > 0.0))
+    w0 = RigidRecoveryWorld(2, cfg, seed=6, difficulty=0.0)
+    np.testing.assert_array_equal(w0.osc_amp_cmd, 0.0)

@@ -205,6 +205,7 @@ class CascadedController:
         self._miss = np.zeros((n, 4))
         self._sat = np.zeros((n, 4), dtype=bool)
         self._zeros3 = np.zeros((n, 3))
+        self._zeros2 = np.zeros((n, 2))
         self.updates = 0  # number of updates so far (the world's fused kernel counts its own)
 
     @property
@@ -273,12 +274,15 @@ class CascadedController:
         *,
         p_ref_W: np.ndarray | None = None,
         a_ff_W: np.ndarray | None = None,
+        att_offset: np.ndarray | None = None,
     ) -> np.ndarray:
         """One control step; returns rotor speed commands (N, n_rotors), rad/s.
 
         ``p_ref_W`` (N, 3) switches on position hold: the position P term is added to
         ``v_ref_W`` (which then acts as a velocity feed-forward). ``a_ff_W`` is an
-        optional acceleration feed-forward (m/s^2).
+        optional acceleration feed-forward (m/s^2). ``att_offset`` (N, 2) adds roll and
+        pitch (ZYX, rad) to the attitude setpoint (the thrust-vector direction it came from
+        is overridden; the collective still projects the thrust vector on the current body z).
         """
         n = self.n
         dt = float(dt)
@@ -292,8 +296,10 @@ class CascadedController:
             kn.rows(yaw_ref, n),
             self._zeros3 if p_ref_W is None else kn.rows(p_ref_W, n, 3),
             self._zeros3 if a_ff_W is None else kn.rows(a_ff_W, n, 3),
+            self._zeros2 if att_offset is None else kn.rows(att_offset, n, 2),
             p_ref_W is not None,
             a_ff_W is not None,
+            att_offset is not None,
             dt,
             a_v,
             a_w,

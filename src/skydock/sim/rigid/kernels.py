@@ -127,7 +127,8 @@ X_P_REF = 17
 X_A_FF = 20
 X_Z_SP = 23  # 3: desired body z axis (world), filled by the controller
 X_Z = 26  # 3: current body z axis (world), filled by the controller
-N_X = 29
+X_ATT_OFF = 29  # 2: roll, pitch offset of the attitude setpoint (ZYX), rad
+N_X = 31
 
 # vehicle physics constants of the world step, a float64 vector
 V_K_F = 0
@@ -186,14 +187,20 @@ def _quat_z_axis(w, x, y, z):
 
 
 @_jit
-def _attitude_from_thrust(zx, zy, zz, yaw):
-    """PX4 ``bodyzToAttitude`` in closed form: ``q_z(ψ) ⊗ q_y(θ) ⊗ q_x(φ)`` (see flight_control)."""
+def _attitude_from_thrust(zx, zy, zz, yaw, offset, d_roll, d_pitch):
+    """PX4 ``bodyzToAttitude`` in closed form: ``q_z(ψ) ⊗ q_y(θ) ⊗ q_x(φ)`` (see flight_control).
+
+    With ``offset``, ``d_pitch`` is added to θ and ``d_roll`` to φ (ZYX angles, rad).
+    """
     cy, sy = math.cos(yaw), math.sin(yaw)
     a = cy * zx + sy * zy
     b = -sy * zx + cy * zy
     c = zz
     theta = math.atan2(a, c)
     phi = math.atan2(-b, math.sqrt(a * a + c * c))
+    if offset:
+        theta += d_pitch
+        phi += d_roll
     ch, sh = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
     ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
     cp, sp = math.cos(0.5 * phi), math.sin(0.5 * phi)
@@ -404,8 +411,10 @@ def mixer_kernel(W, A, B, lo, hi, tol, omega, wrench, miss, sat):
 
 
 @_jit
-def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss, sat):
+def _control_batch(X, has_pos, has_ff, has_off, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss, sat):
     """One update of the cascaded controller (see flight_control) for every row of the inputs ``X`` (N, N_X).
+
+    ``has_off``: the attitude setpoint's roll and pitch are offset by ``X[:, X_ATT_OFF:]`` (rad).
 
     ``G`` holds the airframe's gains and limits, ``RG`` (N, N_ROW_GAINS) each row's velocity-loop and
     roll/pitch attitude gains.
@@ -487,8 +496,12 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg
 
     # 4. attitude setpoint -> body-rate setpoint (separate passes: independent rows overlap in the CPU)
     for i in range(X.shape[0]):
-        sw, sx, sy, sz = _attitude_from_thrust(X[i, X_Z_SP], X[i, X_Z_SP + 1], X[i, X_Z_SP + 2], X[i, X_YAW])
+        sw, sx, sy, sz = _attitude_from_thrust(
+            X[i, X_Z_SP], X[i, X_Z_SP + 1], X[i, X_Z_SP + 2], X[i, X_YAW], has_off, X[i, X_ATT_OFF], X[i, X_ATT_OFF + 1]
+        )
         dbg[i, D_Q_SP], dbg[i, D_Q_SP + 1], dbg[i, D_Q_SP + 2], dbg[i, D_Q_SP + 3] = sw, sx, sy, sz
+        if has_off:  # the offset setpoint's body z axis
+            X[i, X_Z_SP], X[i, X_Z_SP + 1], X[i, X_Z_SP + 2] = _quat_z_axis(sw, sx, sy, sz)
     for i in range(X.shape[0]):
         rs0, rs1, rs2 = _attitude_rate(
             X[i, X_Q], X[i, X_Q + 1], X[i, X_Q + 2], X[i, X_Q + 3],
@@ -541,10 +554,10 @@ def _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg
 
 @_jit
 def controller_kernel(
-    p, v, q, w, v_ref, yaw, p_ref, a_ff, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss,
-    sat,
+    p, v, q, w, v_ref, yaw, p_ref, a_ff, att_off, has_pos, has_ff, has_off, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg,
+    omega, wrench, miss, sat,
 ):  # fmt: skip
-    """:func:`_control_batch` with the inputs given as (N, ·) arrays."""
+    """:func:`_control_batch` with the inputs given as (N, ·) arrays (``att_off`` (N, 2): roll, pitch offsets)."""
     X = np.empty((p.shape[0], N_X))
     for i in range(p.shape[0]):
         for j in range(3):
@@ -557,14 +570,19 @@ def controller_kernel(
         for j in range(4):
             X[i, X_Q + j] = q[i, j]
         X[i, X_YAW] = yaw[i]
-    _control_batch(X, has_pos, has_ff, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss, sat)
+        X[i, X_ATT_OFF] = att_off[i, 0]
+        X[i, X_ATT_OFF + 1] = att_off[i, 1]
+    _control_batch(X, has_pos, has_ff, has_off, dt, a_v, a_w, G, RG, J, A, B, st, fl, dbg, omega, wrench, miss, sat)
 
 
 @_jit
 def attitude_from_thrust_kernel(z, yaw, out):
-    """Batched :func:`_attitude_from_thrust`: z (N, 3), yaw (N,) -> out (N, 4)."""
+    """Batched :func:`_attitude_from_thrust` (no offset): z (N, 3), yaw (N,) -> out (N, 4)."""
+    no = z.shape[0] < 0
     for i in range(z.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _attitude_from_thrust(z[i, 0], z[i, 1], z[i, 2], yaw[i])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _attitude_from_thrust(
+            z[i, 0], z[i, 1], z[i, 2], yaw[i], no, 0.0, 0.0
+        )
 
 
 @_jit
@@ -668,6 +686,8 @@ def world_physics_step(
     GC, RGC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC, a_vC, a_wC, VC, posC, spinC, omegaC,
     # references and external forces
     v_M0, p_ref_M, v_ref_C, armed_C, f_gust_M, f_trim_M, f_gust_C, f_extra_C, k_dw,
+    # carrier attitude-setpoint oscillation: amplitude (N, 2), rad/s (N,), phase (N, 2), time since episode start (N,)
+    osc_amp_M, osc_w_M, osc_phase_M, osc_t_M,
     deck_height, seat_height, two_sigma_r2, h0, lateral_fraction, wake_down,
 ):  # fmt: skip
     """Control and forces of one physics step of every pair; writes ``qfrc`` (N, 2, 6) for ``mj_step``.
@@ -679,8 +699,9 @@ def world_physics_step(
 
     ``qpos`` (N, 2, 7) and ``qvel`` (N, 2, 6) are the pairs' free-joint states (carrier 0, child 1):
     the carrier holds position ``p_ref_M`` (advanced by ``v_M0 dt`` first) with feed-forward
-    ``v_M0``, the child tracks ``v_ref_C``; both at zero heading. A disarmed child's rotors are
-    commanded to idle. The carrier's world-frame force gets ``f_gust_M + f_trim_M``, the
+    ``v_M0``, the child tracks ``v_ref_C``; both at zero heading. The carrier's attitude setpoint
+    roll and pitch are offset by ``osc_amp_M sin(osc_w_M t + osc_phase_M)`` with ``t = osc_t_M``
+    (advanced by ``dt`` afterwards). A disarmed child's rotors are commanded to idle. The carrier's world-frame force gets ``f_gust_M + f_trim_M``, the
     child's ``f_gust_C +`` the carrier wake ``+ f_extra_C`` (all (N, 3)).
     """
     n = qpos.shape[0]
@@ -708,9 +729,15 @@ def world_physics_step(
             XC[i, X_Q + j] = qpos[i, 1, 3 + j]
         XM[i, X_YAW] = 0.0
         XC[i, X_YAW] = 0.0
+        t = osc_t_M[i]
+        XM[i, X_ATT_OFF] = osc_amp_M[i, 0] * math.sin(osc_w_M[i] * t + osc_phase_M[i, 0])
+        XM[i, X_ATT_OFF + 1] = osc_amp_M[i, 1] * math.sin(osc_w_M[i] * t + osc_phase_M[i, 1])
+        osc_t_M[i] = t + dt
+        XC[i, X_ATT_OFF] = 0.0
+        XC[i, X_ATT_OFF + 1] = 0.0
     yes, no = n >= 0, n < 0  # flags as values, not literals (one compiled callee)
-    _control_batch(XM, yes, no, dt, a_vM, a_wM, GM, RGM, JM, AM, BM, stM, flM, dbgM, cmdM, wrM, miM, saM)
-    _control_batch(XC, no, no, dt, a_vC, a_wC, GC, RGC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC)
+    _control_batch(XM, yes, no, yes, dt, a_vM, a_wM, GM, RGM, JM, AM, BM, stM, flM, dbgM, cmdM, wrM, miM, saM)
+    _control_batch(XC, no, no, no, dt, a_vC, a_wC, GC, RGC, JC, AC, BC, stC, flC, dbgC, cmdC, wrC, miC, saC)
     # motors, rotor wrench and drag
     _lag_batch(omegaM, cmdM, armed_C, no, VM)
     _lag_batch(omegaC, cmdC, armed_C, yes, VC)

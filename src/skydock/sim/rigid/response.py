@@ -34,13 +34,16 @@ import numpy as np
 
 from skydock.sim.rigid.config import FlightControlConfig, RigidConfig
 from skydock.sim.rigid.flight_control import CascadedController
-from skydock.sim.rigid.rigid_body import RigidBodySim
-from skydock.sim.rigid.vehicles import VehicleParams, child_params
+from skydock.sim.rigid.rigid_body import RigidBodySim, quat_to_rpy
+from skydock.sim.rigid.vehicles import VehicleParams, carrier_params, child_params
 
 __all__ = [
     "STEP_M_S",
+    "TiltResponseTable",
     "VelocityResponseTable",
+    "carrier_tilt_response",
     "child_velocity_response",
+    "measure_tilt_response",
     "measure_velocity_response",
     "rise_time_63",
 ]
@@ -137,3 +140,91 @@ def child_velocity_response(rigid: RigidConfig, dt_s: float) -> VelocityResponse
     for a in (k, tau_xy, tau_z):
         a.flags.writeable = False
     return VelocityResponseTable(k, tau_xy, tau_z)
+
+
+# --------------------------------------------------------------------------- carrier tilt oscillation
+
+
+def measure_tilt_response(
+    params: VehicleParams,
+    cfg: FlightControlConfig,
+    freq_hz: np.ndarray,
+    amp_rad: float,
+    dt_s: float,
+    settle_s: float = 0.75,
+    fit_s: float = 1.0,
+) -> np.ndarray:
+    """Complex gain (K, 2) from a roll / pitch attitude-setpoint offset ``amp sin(2 pi f t)`` to the achieved tilt.
+
+    The carrier holds its position (the world's mode); the achieved roll / pitch (ZYX) is fitted
+    with ``a sin + b cos + c + d t`` over ``fit_s`` after ``settle_s`` (the attitude loop's
+    transient has decayed by then); the gain is ``(a + i b) / amp``.
+    """
+    f = np.asarray(freq_hz, dtype=np.float64)
+    m = f.shape[0]
+    n = 2 * m
+    sim = RigidBodySim(params, n)
+    ctl = CascadedController(params, cfg, n)
+    w_rad = 2.0 * math.pi * np.concatenate([f, f])
+    axis = np.repeat([0, 1], m)
+    zeros = np.zeros((n, 3))
+    steps = round((settle_s + fit_s) / dt_s)
+    first = round(settle_s / dt_s)
+    t_fit = dt_s * np.arange(first + 1, steps + 1)
+    tilt = np.empty((steps - first, n))
+    off = np.zeros((n, 2))
+    rows = np.arange(n)
+    for j in range(steps):
+        off[rows, axis] = amp_rad * np.sin(w_rad * (j * dt_s))
+        w = ctl.update(sim.p_W, sim.v_W, sim.q_WB, sim.omega_B, zeros, 0.0, dt_s, p_ref_W=zeros, att_offset=off)
+        sim.step(w, dt_s)
+        if j + 1 > first:
+            tilt[j - first] = quat_to_rpy(sim.q_WB)[rows, axis]
+    gain = np.empty(n, dtype=np.complex128)
+    for i in range(n):
+        X = np.stack([np.sin(w_rad[i] * t_fit), np.cos(w_rad[i] * t_fit), np.ones_like(t_fit), t_fit], axis=1)
+        a, b, _, _ = np.linalg.lstsq(X, tilt[:, i], rcond=None)[0]
+        gain[i] = complex(a, b) / amp_rad
+    return np.stack([gain[:m], gain[m:]], axis=1)
+
+
+@dataclass(frozen=True)
+class TiltResponseTable:
+    """Frequency response of the carrier's achieved roll/pitch to an attitude-setpoint offset."""
+
+    freq_hz: np.ndarray  # (K,) ascending
+    gain: np.ndarray  # (K, 2) complex: achieved / commanded, roll and pitch
+
+    def command_for(
+        self, freq_hz: np.ndarray, amp_rad: np.ndarray, phase_rad: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Offset amplitude and phase (k, 2) that give an achieved tilt ``amp sin(2 pi f t + phase)`` (k,), (k, 2), (k, 2).
+
+        Magnitude and phase of the gain are interpolated linearly in frequency; raises
+        ``ValueError`` outside the table.
+        """
+        f = np.asarray(freq_hz, dtype=np.float64)
+        if f.size and (f.min() < self.freq_hz[0] or f.max() > self.freq_hz[-1]):
+            raise ValueError(f"tilt oscillation frequency outside {self.freq_hz[0]}-{self.freq_hz[-1]} Hz")
+        mag = np.stack([np.interp(f, self.freq_hz, np.abs(self.gain[:, j])) for j in range(2)], axis=-1)
+        ph = np.stack([np.interp(f, self.freq_hz, np.unwrap(np.angle(self.gain[:, j]))) for j in range(2)], axis=-1)
+        return np.asarray(amp_rad) / mag, np.asarray(phase_rad) - ph
+
+
+# Offset amplitude of the calibration: small (linear range), of the order of the paper's oscillation.
+_TILT_CAL_AMP_RAD = math.radians(1.0)
+
+
+TILT_FREQ_STEP_HZ = 0.05  # frequency spacing of the carrier's table (rows are nearly free: one batched run)
+
+
+@functools.lru_cache(maxsize=8)
+def carrier_tilt_response(rigid: RigidConfig, dt_s: float, f_min_hz: float, f_max_hz: float) -> TiltResponseTable:
+    """The carrier's :class:`TiltResponseTable` over [f_min, f_max] +- one step (measured once per arguments)."""
+    lo = max(f_min_hz - TILT_FREQ_STEP_HZ, 0.5 * f_min_hz)
+    hi = f_max_hz + TILT_FREQ_STEP_HZ
+    f = np.linspace(lo, hi, max(3, math.ceil((hi - lo) / TILT_FREQ_STEP_HZ) + 1))
+    gain = measure_tilt_response(carrier_params(rigid), rigid.control_carrier, f, _TILT_CAL_AMP_RAD, dt_s)
+    f.flags.writeable = False
+    gain.flags.writeable = False
+    return TiltResponseTable(f, gain)

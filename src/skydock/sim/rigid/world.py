@@ -17,7 +17,12 @@ runs at the first physics step at or after each control instant (12 or 13 steps)
 Per episode the child's velocity loop is tuned to the sampled response time constant
 ``tau_s`` (the paper's 0.16-0.32 s): gain scales from the calibrated
 :func:`~skydock.sim.rigid.response.child_velocity_response` table (the mission world keeps
-the child's nominal tuning: one vehicle, one tune).
+the child's nominal tuning: one vehicle, one tune). The carrier's roll and pitch oscillate
+as sampled (``tilt_amp_rad`` sin(2 pi ``tilt_freq_hz`` t + ``tilt_phase_rad``), t from the
+episode start, on top of the static trim): its attitude setpoint is offset by that
+oscillation divided by the carrier's measured attitude frequency response
+(:func:`~skydock.sim.rigid.response.carrier_tilt_response`), so the achieved tilt, which the
+loop senses, oscillates with the sampled amplitude and phase (not in the mission world).
 
 Frames: world ENU z up, body FLU; the autonomy sees each pair in its own frame, whose
 origin is the pair's grid cell. ``p_M`` is the deck centre (carrier CoM + R_M (0, 0,
@@ -49,7 +54,7 @@ from skydock.sim.rigid import kernels as kn
 from skydock.sim.rigid.contacts import ContactMonitor
 from skydock.sim.rigid.flight_control import CascadedController
 from skydock.sim.rigid.model import build_mjcf
-from skydock.sim.rigid.response import child_velocity_response
+from skydock.sim.rigid.response import TiltResponseTable, carrier_tilt_response, child_velocity_response
 from skydock.sim.rigid.rigid_body import quat_to_rotmat
 from skydock.sim.rigid.vehicles import VehicleParams, carrier_params, child_params
 
@@ -122,6 +127,15 @@ class RigidRecoveryWorld(LoopViews):
         self.ctrl_C = CascadedController(self.pC, rc.control_child, n_envs)
         self.response_C = child_velocity_response(rc, self.physics_dt)
         self.tau_C = np.full(n_envs, np.nan)  # target velocity-response time constant of each row's child, s
+        # carrier tilt oscillation: the sampled (achieved) one and the attitude-setpoint offset that realises it
+        self.tilt_osc_amp = np.zeros((n_envs, 2))  # roll, pitch amplitude, rad
+        self.tilt_osc_freq_hz = np.zeros(n_envs)
+        self.tilt_osc_phase = np.zeros((n_envs, 2))  # rad, at the episode start
+        self.osc_amp_cmd = np.zeros((n_envs, 2))  # setpoint offset amplitude, rad
+        self.osc_w = np.zeros(n_envs)  # rad/s
+        self.osc_phase_cmd = np.zeros((n_envs, 2))
+        self.osc_t = np.zeros(n_envs)  # time since the episode start, s (advanced by the physics kernel)
+        self._tilt_response: TiltResponseTable | None = None
         self._check_response_range()
         self.omega_M = np.zeros((n_envs, self.pM.n_rotors))
         self.omega_C = np.zeros((n_envs, self.pC.n_rotors))
@@ -233,14 +247,10 @@ class RigidRecoveryWorld(LoopViews):
             return
         sc = sample_scenarios(self.rng, k, self.cfg, self.difficulty)
         self.contacts.reset(idx)
-        g = 9.80665
-        # carrier: hovering at its grid cell, moving with the deck velocity; the sampled trim
-        # tilt is produced by a steady force (wind on the large airframe) it must lean into
+        # carrier: hovering at its grid cell, moving with the deck velocity, leaning into a steady force
         self.k_dw[idx] = sc.k_dw_n
         self.v_M0[idx] = sc.v_M0_m_s
-        trim = np.tan(sc.tilt_static_rad) * self.pM.mass_kg * g
-        self.trim_force_M[idx, 0] = trim[:, 1]  # pitch leans into a force along +x
-        self.trim_force_M[idx, 1] = -trim[:, 0]  # roll leans into a force along -y
+        self.set_carrier_trim(idx, sc.tilt_static_rad)
         self.p_ref_M[idx] = self.origin[idx]
         for i in idx:
             self.data.eq_active[self.eq_ids[i]] = 0
@@ -260,6 +270,7 @@ class RigidRecoveryWorld(LoopViews):
         self.ctrl_M.reset(idx)
         self.ctrl_C.reset(idx)
         self.set_child_response(idx, sc.tau_s)
+        self.set_carrier_oscillation(idx, sc.tilt_amp_rad, sc.tilt_freq_hz, sc.tilt_phase_rad)
         self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
         self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
         mujoco.mj_forward(self.model, self.data)
@@ -275,6 +286,50 @@ class RigidRecoveryWorld(LoopViews):
         k_xy, k_z = self.response_C.scales_for(tau_s)
         self.ctrl_C.scale_velocity_loop(rows, k_xy, k_z)
         self.tau_C[rows] = tau_s
+
+    def set_carrier_trim(self, rows: np.ndarray, tilt_rad: np.ndarray) -> None:
+        """Static roll/pitch (k, 2) (ZYX, rad) of the carriers of ``rows``: a steady world-frame force (wind on the
+        large airframe) that the position-holding carrier leans into, ``m g tan(tilt)`` per axis.
+
+        FLU: +roll tilts the thrust towards -y, so it holds a force along +y; +pitch tilts it towards +x
+        and holds a force along -x.
+        """
+        trim = np.tan(np.asarray(tilt_rad, dtype=np.float64)) * self.pM.mass_kg * self.pM.gravity_m_s2
+        self.trim_force_M[rows, 0] = -trim[:, 1]
+        self.trim_force_M[rows, 1] = trim[:, 0]
+        self.trim_force_M[rows, 2] = 0.0
+
+    def set_carrier_oscillation(
+        self, rows: np.ndarray, amp_rad: np.ndarray, freq_hz: np.ndarray, phase_rad: np.ndarray
+    ) -> None:
+        """Carrier roll/pitch of ``rows`` to oscillate by ``amp sin(2 pi f t + phase)`` from now (t = 0).
+
+        ``amp_rad`` and ``phase_rad`` (k, 2) roll and pitch (ZYX, rad), ``freq_hz`` (k,). The
+        attitude setpoint offset is this divided by the carrier's measured frequency response.
+        """
+        amp = np.asarray(amp_rad, dtype=np.float64)
+        freq = np.asarray(freq_hz, dtype=np.float64)
+        phase = np.asarray(phase_rad, dtype=np.float64)
+        self.tilt_osc_amp[rows] = amp
+        self.tilt_osc_freq_hz[rows] = freq
+        self.tilt_osc_phase[rows] = phase
+        self.osc_w[rows] = 2.0 * math.pi * freq
+        self.osc_t[rows] = 0.0
+        if np.any(amp != 0.0):
+            self.osc_amp_cmd[rows], self.osc_phase_cmd[rows] = self.tilt_response.command_for(freq, amp, phase)
+        else:
+            self.osc_amp_cmd[rows] = 0.0
+            self.osc_phase_cmd[rows] = phase
+
+    @property
+    def tilt_response(self) -> TiltResponseTable:
+        """The carrier's attitude frequency response over the configured oscillation band (measured on first use)."""
+        if self._tilt_response is None:
+            cm = self.cfg.carrier
+            self._tilt_response = carrier_tilt_response(
+                self.rigid, self.physics_dt, cm.tilt_osc_freq_min_hz, cm.tilt_osc_freq_max_hz
+            )
+        return self._tilt_response
 
     # ------------------------------------------------------------------ state
 
@@ -369,6 +424,10 @@ class RigidRecoveryWorld(LoopViews):
             kn.rows(f_gust_C, n, 3),
             kn.rows(self.extra_force_C, n, 3),
             kn.rows(self.k_dw, n),
+            self.osc_amp_cmd,
+            self.osc_w,
+            self.osc_phase_cmd,
+            self.osc_t,
             *self._kernel_geometry,
         )
         self.ctrl_M.updates += 1
