@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from skydock.config import SkydockConfig, parse_overrides, with_overrides
 from skydock.config_base import get_value, iter_params
@@ -376,8 +377,6 @@ def run_sweep(
     config's ``evaluation.difficulty``. ``on_point(point, point_cfg, tables)`` is called
     after each point (tests, custom analyses).
     """
-    from tqdm import tqdm
-
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
     kinds = dict(controllers) if isinstance(controllers, Mapping) else {n: n for n in controllers}
