@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
@@ -172,3 +174,72 @@ def test_hard_touchdown_is_reported_as_a_contact_outcome(tau_s: float) -> None:
     assert outcome in (Outcome.CRASH, Outcome.SUCCESS)
     assert fields["length_s"][0] < 1.2  # ended at the touchdown
     assert fields["contact_hard"][0] == 1.0 and fields["impact_speed_m_s"][0] > 0.5
+
+
+def _range_world() -> RigidRecoveryWorld:
+    """Level carriers at their cells; children level and at rest: seated (0), 1.2 m above the deck centre (1),
+    beside the deck 1.0 m above its plane (2), beside it 5 m up (3, beyond the 12 m range to the ground)."""
+    w = fresh_world(4)
+    w.seat_child(np.arange(4))
+    w._weld(np.array([0]))
+    w.qpos[1:, 1, 2] += (1.2, 1.0, 5.0)
+    w.qpos[2:, 1, 0] += (1.5, 1.5)
+    return w
+
+
+def test_child_range_ray_reads_the_deck_or_the_ground() -> None:
+    """The child's downward beam: over the deck it reads the landing-gear gap (plus the seated reading); beside
+    the deck it reads the ground plane 7.6 m below the carriers, or nothing beyond the sensor's range."""
+    w = _range_world()
+    st = w._true_state()
+    r = w._child_range_truth(st)
+    gap = -(st["p_M"] - st["p_C"])[:, 2]
+    np.testing.assert_allclose(r[:2] - w.seated_range_C, gap[:2], atol=1e-9)  # deck under the beam
+    assert gap[0] == pytest.approx(0.0, abs=1e-9) and gap[1] == pytest.approx(1.2, abs=1e-9)
+    hub_z = w.qpos[:, 1, 2] + w.hub_bottom  # hub underside above MuJoCo's ground plane (z = 0)
+    assert r[2] == pytest.approx(hub_z[2], abs=1e-9) and 8.0 < r[2] < 12.0  # the ground
+    assert np.isnan(r[3]) and hub_z[3] > w.cfg.sensors.range.max_range_m  # out of range: no return
+    # a tilted child's beam is slanted: it hits the deck farther away
+    q = w.qpos[1, 1, 3:].copy()
+    a = np.radians(10.0)
+    w.qpos[1, 1, 3:] = (np.cos(a / 2), np.sin(a / 2), 0.0, 0.0)
+    r_tilt = w._child_range_truth(w._true_state())[1]
+    w.qpos[1, 1, 3:] = q
+    assert r_tilt > r[1] * 1.01
+
+
+def test_loop_senses_the_ray_cast_range_with_its_own_noise() -> None:
+    """Each step hands the loop the ray-cast gap with the loop's range noise and dropout (its per-step blocks;
+    the sensor's own generator is not drawn); invalid where out of range."""
+    w = _range_world()
+    w.child_armed[:] = False  # the welded child (row 0) stays seated; the others are put back before each step
+    q0, v0 = w.qpos[1:, 1].copy(), w.qvel[1:, 1].copy()
+    rng_before = copy.deepcopy(w.loop.range.rng)
+    seen: list[tuple[np.ndarray, np.ndarray]] = []
+    observe = w.loop.observe
+
+    def spy(*args: object, **kw: object) -> object:
+        gap_ok = kw["range_gap"]
+        seen.append((gap_ok[0].copy(), gap_ok[1].copy()))  # type: ignore[index]
+        return observe(*args, **kw)  # type: ignore[arg-type]
+
+    w.loop.observe = spy  # type: ignore[method-assign]
+    errs, truth_gap = [], []
+    for _ in range(60):
+        w.qpos[1:, 1], w.qvel[1:, 1] = q0, v0
+        w.step(np.zeros((4, 3)))
+        st = w._true_state()
+        truth_gap.append(w._child_range_truth(st) - w.seated_range_C)
+        errs.append(w.range_gap_C[0] - truth_gap[-1])
+    np.testing.assert_array_equal(w.loop.range.rng.random(4), rng_before.random(4))
+    gaps = np.array([g for g, _ in seen])
+    valid = np.array([v for _, v in seen])
+    np.testing.assert_array_equal(gaps[-1], w.range_gap_C[0])
+    assert not valid[:, 3].any() and np.isnan(gaps[:, 3]).all()  # no return beyond 12 m
+    ok = valid[:, 0]
+    assert 0.8 < ok.mean() < 1.0  # ~4 % dropout
+    e = np.array(errs)[:, 0][ok]
+    sigma = w.cfg.sensors.range.noise_sigma_m
+    assert abs(e.mean()) < 3 * sigma / np.sqrt(e.size) + 1e-3 and 0.5 * sigma < e.std() < 1.5 * sigma
+    assert np.all(np.abs(gaps[ok, 0]) < 5 * sigma)  # the seated child reads a gap of ~0
+    assert valid[:, 2].mean() > 0.8 and np.all(gaps[valid[:, 2], 2] > 7.0)  # the one beside the deck: the ground

@@ -52,24 +52,10 @@ from skydock.rng import SEED_SPACE_EVAL, component_rng
 from skydock.sensors import RangeSensor, RTKReceiver
 from skydock.sensors.telemetry import TelemetryLink
 from skydock.sim.recovery_loop import capture_envelope, sample_scenarios
-from skydock.sim.rigid.world import RigidRecoveryWorld
+from skydock.sim.rigid.world import RigidRecoveryWorld, _ray_plane
 
 FLAG_NAMES = ("gate_open", "q_child", "q_carrier", "q_dock", "link_up")
 TRIAL_UTC_SPACING_S = 600.0
-
-
-def _ray_plane(
-    origin: np.ndarray, direction: np.ndarray, centre: np.ndarray, normal: np.ndarray, radius: float | None
-) -> np.ndarray:
-    """Distance along unit rays (N, 3) to discs/planes (N, 3) through ``centre`` with ``normal``; NaN on a miss."""
-    denom = np.einsum("ij,ij->i", direction, normal)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.einsum("ij,ij->i", centre - origin, normal) / denom
-    ok = (np.abs(denom) > 1e-6) & (t >= 0.0)
-    if radius is not None:
-        hit = origin + t[:, None] * direction - centre
-        ok &= np.einsum("ij,ij->i", hit, hit) <= radius * radius
-    return np.where(ok, t, np.nan)
 
 
 class MissionWorld(RigidRecoveryWorld):
@@ -174,9 +160,7 @@ class MissionWorld(RigidRecoveryWorld):
             self.dt,
             component_rng(self._seed, "mission/link_cm", self.seed_space),
         )
-        hb = float(self.pC.body_center_B_m[2] - 0.5 * self.pC.body_size_m[2])  # hub underside below the CoM
-        self.hub_bottom = hb
-        seated_range = self.seat + hb
+        seated_range = self.seated_range_C
         self.geometry = MissionGeometry(
             seated_range_child_m=seated_range,
             seated_range_carrier_m=seated_range,
@@ -203,24 +187,23 @@ class MissionWorld(RigidRecoveryWorld):
         rM, rM_ok = self.range_M.measure(np.nan_to_num(rM_true, nan=np.inf))
         return rC, rC_ok, rM, rM_ok
 
+    def _ground_z(self) -> np.ndarray:
+        return np.full(self.n, self.mission.ground_altitude_m)
+
+    def _range_max_m(self) -> float:
+        return float(self.mission.range_max_m)
+
     def _range_truth(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """True readings of the child's downward and the carrier's upward range sensors (m; NaN: no return)."""
-        R_M, R_C = st["R_M"], st["R_C"]
-        com_C = self.qpos[:, 1, :3] - self.origin
-        z_C, z_M = R_C[:, :, 2], R_M[:, :, 2]
-        o_C = com_C + self.hub_bottom * z_C
-        deck = st["p_M"]
-        deck_r = 0.5 * float(self.pM.deck_diameter_m)
-        t_deck = _ray_plane(o_C, -z_C, deck, z_M, deck_r)
-        ground = np.zeros_like(o_C)
-        ground[:, 2] = self.mission.ground_altitude_m
-        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), o_C.shape)
-        t_ground = _ray_plane(o_C, -z_C, ground, up, None)
-        r_child = np.fmin(t_deck, t_ground)
-        t_child = _ray_plane(deck, z_M, o_C, z_C, self.mission.child_disc_radius_m)
-        cap = self.mission.range_max_m
-        r_child = np.where(r_child <= cap, r_child, np.nan)
-        r_carrier = np.where(t_child <= cap, t_child, np.nan)
+        """True readings of the child's downward and the carrier's upward range sensors (m; NaN: no return).
+
+        The child's is the terminal world's ray cast; the carrier's beam, up from the deck centre
+        along the deck normal, hits the child's underside disc.
+        """
+        r_child = self._child_range_truth(st)
+        z_C, z_M = st["R_C"][:, :, 2], st["R_M"][:, :, 2]
+        o_C = self.qpos[:, 1, :3] - self.origin + self.hub_bottom * z_C
+        t_child = _ray_plane(st["p_M"], z_M, o_C, z_C, self.mission.child_disc_radius_m)
+        r_carrier = np.where(t_child <= self._range_max_m(), t_child, np.nan)
         return r_child, r_carrier
 
     # ------------------------------------------------------------------ step

@@ -76,6 +76,20 @@ def _vehicle_vector(p: VehicleParams, dt_s: float) -> tuple[np.ndarray, np.ndarr
     return V, np.array(p.rotor_pos_B_m), np.array(p.rotor_spin)
 
 
+def _ray_plane(
+    origin: np.ndarray, direction: np.ndarray, centre: np.ndarray, normal: np.ndarray, radius: float | None
+) -> np.ndarray:
+    """Distance along unit rays (N, 3) to discs/planes (N, 3) through ``centre`` with ``normal``; NaN on a miss."""
+    denom = np.einsum("ij,ij->i", direction, normal)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.einsum("ij,ij->i", centre - origin, normal) / denom
+    ok = (np.abs(denom) > 1e-6) & (t >= 0.0)
+    if radius is not None:
+        hit = origin + t[:, None] * direction - centre
+        ok &= np.einsum("ij,ij->i", hit, hit) <= radius * radius
+    return np.where(ok, t, np.nan)
+
+
 def _z_axis(q: np.ndarray) -> np.ndarray:
     """(N, 4) wxyz quaternions -> (N, 3) body z axes in the world."""
     w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
@@ -148,6 +162,7 @@ class RigidRecoveryWorld(LoopViews):
         self.trim_force_M = np.zeros((n_envs, 3))
         self.child_armed = np.ones(n_envs, dtype=bool)  # disarmed: rotors at idle (carried, powered down)
         self.extra_force_C = np.zeros((n_envs, 3))  # external test/scenario force on the child, world, N
+        self.range_gap_C = (np.full(n_envs, np.nan), np.zeros(n_envs, dtype=bool))  # last range sample (gap, valid)
         self.contacts = ContactMonitor(self.model, n_envs, self.cfg.success.vertical_speed_max_m_s)
         self._bad_qacc = 0
         self.physics_steps = 0
@@ -207,6 +222,8 @@ class RigidRecoveryWorld(LoopViews):
         self.deck_B = np.array([0.0, 0.0, self.pM.deck_height_m])
         self.seat = self.world.seated_com_height_m
         self.eq_ids = np.array([m.equality(f"capture{k}").id for k in range(n)])
+        self.hub_bottom = float(self.pC.body_center_B_m[2] - 0.5 * self.pC.body_size_m[2])  # below the child's CoM
+        self.seated_range_C = self.seat + self.hub_bottom  # child range reading when seated on a level deck, m
 
     # ------------------------------------------------------------------ seeding and episodes
 
@@ -360,6 +377,44 @@ class RigidRecoveryWorld(LoopViews):
         )
         return out
 
+    # ------------------------------------------------------------------ range sensor
+
+    def _ground_z(self) -> np.ndarray:
+        """(N,) height of the ground (MuJoCo's plane at z = 0) in each pair's frame, m."""
+        return -self.origin[:, 2]
+
+    def _range_max_m(self) -> float:
+        """Farthest return of the child's range sensor, m."""
+        return float(self.cfg.sensors.range.max_range_m)
+
+    def _child_range_truth(self, st: dict[str, np.ndarray]) -> np.ndarray:
+        """(N,) true reading of the child's downward range sensor, m (NaN: no return within range).
+
+        The beam leaves the hub underside along the child's body -z axis and reads the nearer of
+        the deck's top disc (its own carrier's) and the ground plane (the carrier's rotors and
+        arms below the deck are not modelled as targets).
+        """
+        z_C, z_M = st["R_C"][:, :, 2], st["R_M"][:, :, 2]
+        o_C = self.qpos[:, 1, :3] - self.origin + self.hub_bottom * z_C
+        deck_r = 0.5 * float(self.pM.deck_diameter_m)
+        t_deck = _ray_plane(o_C, -z_C, st["p_M"], z_M, deck_r)
+        ground = np.zeros_like(o_C)
+        ground[:, 2] = self._ground_z()
+        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), o_C.shape)
+        t_ground = _ray_plane(o_C, -z_C, ground, up, None)
+        r = np.fmin(t_deck, t_ground)
+        return np.where(r <= self._range_max_m(), r, np.nan)
+
+    def _sense_child_range(self, st: dict[str, np.ndarray], noise: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The child's range sample as the loop's landing-gear gap: (gap_m, valid), (N,) each.
+
+        The ray-cast truth with the loop's range noise and dropout (its blocks of this step's
+        ``noise``), minus the seated reading.
+        """
+        _, _, _, _, _, _, w_rng, u_rng = noise
+        value, valid = self.loop.range.measure(np.nan_to_num(self._child_range_truth(st), nan=np.inf), w_rng, u_rng)
+        return value - self.seated_range_C, valid
+
     # ------------------------------------------------------------------ step
 
     def _substeps(self) -> int:
@@ -376,8 +431,17 @@ class RigidRecoveryWorld(LoopViews):
         if bad != self._bad_qacc:  # MuJoCo reset the whole model: every running episode is lost
             self._bad_qacc = bad
             st["p_C"] = np.full_like(st["p_C"], np.nan)
+        self.range_gap_C = self._sense_child_range(st, sensor_noise)
         res, success = self.loop.observe(
-            a, st["p_C"], st["v_C"], st["p_M"], st["v_M"], st["tilt"], sensor_noise, st["cam_axis"]
+            a,
+            st["p_C"],
+            st["v_C"],
+            st["p_M"],
+            st["v_M"],
+            st["tilt"],
+            sensor_noise,
+            st["cam_axis"],
+            range_gap=self.range_gap_C,
         )
         if res.done_rows.size:
             res.episodes.update(self.contacts.episode_fields(res.done_rows))
