@@ -9,7 +9,10 @@ from pathlib import Path
 import pytest
 
 from skydock.cli import main
-from skydock.config import load_config
+from skydock.commands.sweep import run_sweep_to_dir
+from skydock.config import SkydockConfig, load_config
+from skydock.errors import SkydockError
+from skydock.evaluation.sweep import SweepParam
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -69,3 +72,10 @@ def test_bad_arguments_are_one_line(
     assert len(lines) == 1 and lines[0].startswith("skydock: error:") and needle in lines[0], err
     assert "Traceback" not in err and stdout == ""
     assert not out.exists()  # nothing is written before the arguments are checked
+
+
+def test_controllers_are_checked_before_anything_is_written(tmp_path: Path) -> None:
+    grid = [SweepParam("dropout", ("sensors.marker.dropout_prob",), (0.1,), ("0.1",))]
+    with pytest.raises(SkydockError, match="unknown controller 'nope'"):
+        run_sweep_to_dir(SkydockConfig(), grid, {"pd": "pd", "x": "nope"}, tmp_path / "run", episodes=1)
+    assert not (tmp_path / "run").exists()

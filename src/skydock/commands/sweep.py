@@ -17,7 +17,7 @@ from typing import Any
 
 from skydock.cli import add_config_arguments
 from skydock.config import SkydockConfig, load_config, to_toml
-from skydock.controllers.registry import CONTROLLER_NAMES
+from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
 from skydock.errors import SkydockError
 from skydock.evaluation.campaign import DEFAULT_BATCH
 from skydock.evaluation.sweep import (
@@ -61,6 +61,9 @@ def run_sweep_to_dir(
         raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
+    kinds = dict(controllers) if isinstance(controllers, Mapping) else {n: n for n in controllers}
+    for kind in dict.fromkeys(kinds.values()):
+        make_controller(kind, cfg)  # a missing or bad policy file fails here, before anything is written
     out = prepare_run_dir(out_dir, force=force)
     t0 = time.perf_counter()
     write_text_atomic(out / "config.toml", to_toml(cfg))
