@@ -5,9 +5,10 @@ the sweep, sweep.csv, one figure per parameter, report.md, metrics.json) and pri
 
     .venv/bin/python benchmarks/bench_sweep.py [--episodes 500] [--out DIR]
 
-Controllers: ppo, pd, teacher and a fourth registered controller if there is one; else the
-teacher runs a second time under the name ``teacher_repeat`` (said in the JSON), so the
-episode count is that of four controllers. The default grid has 5 values for each of five
+Controllers: ppo, pd, teacher and the first other registered controller that can be built
+(a policy whose file is missing is skipped); if there is none, the teacher runs a second time
+under the name ``teacher_repeat``. The JSON says which, so the episode count is always that
+of four controllers. The default grid has 5 values for each of five
 parameters and 2 for each of three booleans: 31 points.
 """
 
@@ -23,22 +24,29 @@ from pathlib import Path
 from skydock.bench import machine_info
 from skydock.commands.sweep import run_sweep_to_dir
 from skydock.config import SkydockConfig
-from skydock.controllers.registry import CONTROLLER_NAMES
+from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
+from skydock.errors import SkydockError
 from skydock.evaluation.sweep import build_grid, sweep_points
 
 TARGET_S = 600.0
 BASE_CONTROLLERS = ("ppo", "pd", "teacher")
 
 
-def controllers() -> tuple[dict[str, str], str]:
-    """Column name -> registry name, and how the fourth controller was chosen."""
+def controllers(cfg: SkydockConfig) -> tuple[dict[str, str], str]:
+    """Column name -> registry name, and how the fourth controller was chosen (the first that builds)."""
     kinds = {n: n for n in BASE_CONTROLLERS if n in CONTROLLER_NAMES}
-    extra = [n for n in CONTROLLER_NAMES if n not in kinds]
-    if extra:
-        kinds[extra[0]] = extra[0]
-        return kinds, f"fourth controller: {extra[0]}"
+    skipped: list[str] = []
+    for name in (n for n in CONTROLLER_NAMES if n not in kinds):
+        try:
+            make_controller(name, cfg)
+        except SkydockError as exc:  # e.g. a policy file that is not there yet
+            skipped.append(f"{name} ({exc})")
+            continue
+        kinds[name] = name
+        return kinds, f"fourth controller: {name}" + (f"; skipped {', '.join(skipped)}" if skipped else "")
     kinds["teacher_repeat"] = "teacher"
-    return kinds, "no fourth registered controller: the teacher runs twice (teacher, teacher_repeat)"
+    note = "no fourth controller available: the teacher runs twice (teacher, teacher_repeat)"
+    return kinds, note + (f"; skipped {', '.join(skipped)}" if skipped else "")
 
 
 def main() -> None:
@@ -49,10 +57,10 @@ def main() -> None:
     ap.add_argument("--progress", action="store_true", help="progress bar on stderr")
     args = ap.parse_args()
 
-    kinds, note = controllers()
+    cfg = SkydockConfig()
+    kinds, note = controllers(cfg)
     out = args.out if args.out is not None else Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     t0 = time.perf_counter()
-    cfg = SkydockConfig()
     grid = build_grid([], cfg)
     t_grid = time.perf_counter() - t0
     try:
