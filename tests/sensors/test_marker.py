@@ -26,8 +26,21 @@ def prop_tol(p: float, n: int) -> float:
 
 
 def ideal(**changes: float | int) -> MarkerConfig:
-    """A marker config without noise, dropout or bias walk, with ``changes`` applied."""
-    base = dict(dropout_prob=0.0, noise_sigma_m=0.0, bias_walk_sigma_m_sqrt_s=0.0)
+    """A marker config without noise, dropout, per-episode spread or bias walk, with ``changes`` applied.
+
+    Its camera runs at exactly the control rate (20 fps), so each control interval holds one frame.
+    """
+    base: dict[str, float | int] = dict(
+        dropout_prob=0.0,
+        dropout_prob_spread=0.0,
+        noise_sigma_m=0.0,
+        noise_sigma_spread=0.0,
+        bias_walk_sigma_m_s=0.0,
+        bias_walk_sigma_m_sqrt_s=0.0,
+        frame_rate_min_hz=1.0 / DT,
+        frame_rate_max_hz=1.0 / DT,
+        camera_height_m=0.0,
+    )
     base.update(changes)
     return dataclasses.replace(MarkerConfig(), **base)
 
@@ -83,29 +96,89 @@ def test_default_latency_is_1_to_8_steps() -> None:
 
 
 def test_delivered_frame_is_the_one_captured_latency_steps_earlier() -> None:
-    """With a known deterministic trajectory, the frame delivered at step k is exactly trajectory[k - latency]."""
+    """On a linear trajectory, the frame delivered at step k is the one captured latency steps earlier.
+
+    Frames come at the camera's own rate with a random phase: the delivered frame's truth is the
+    trajectory interpolated at its capture time t_k - age, and its age lies in [L dt, (L + 1) dt).
+    """
     n, steps = 64, 30
-    det = detector(n, ideal(), seed=2)
+    det = detector(n, ideal(frame_rate_min_hz=20.0, frame_rate_max_hz=30.0), seed=2)
+    rows = np.arange(n)
+    vx, vy = 0.2 + 0.005 * rows, -0.4 + 0.002 * rows  # m/s (inside the cone for the whole run)
+
+    def truth(t: float) -> np.ndarray:
+        e = np.zeros((n, 3))
+        e[:, 0] = vx * t + 0.001 * rows
+        e[:, 1] = vy * t + 0.0005 * rows
+        e[:, 2] = -2.0
+        return e
+
+    det.reset(rows, truth(0.0))
     lat = det.latency_steps.copy()
     assert set(np.unique(lat)) == set(range(1, 9))
-    rows = np.arange(n)
-    traj = np.zeros((steps, n, 3))
-    for k in range(steps):
-        traj[k, :, 0] = 0.01 * k + 0.001 * rows
-        traj[k, :, 1] = -0.02 * k + 0.0005 * rows
-        traj[k, :, 2] = -2.0
-    for k in range(steps):
-        out = det.step(traj[k])
-        np.testing.assert_array_equal(out.age_steps, lat)
-        due = k >= lat
+
+    seen = np.zeros(n, dtype=bool)
+    for k in range(1, steps + 1):
+        out = det.step(truth(k * DT))
+        due = k - 1 >= lat  # the interval ending at (k - lat) dt holds at least one frame at >= 20 fps
         np.testing.assert_array_equal(out.valid, due)
-        src = np.clip(k - lat, 0, None)
-        expected = np.where(due[:, None], traj[src, rows, :2], 0.0)
-        np.testing.assert_array_equal(out.e_xy_m, expected)
+        age = out.age_s[due]
+        assert np.all(age >= lat[due] * DT - 1e-9) and np.all(age < (lat[due] + 1) * DT + 1e-9)
+        t_cap = k * DT - out.age_s
+        np.testing.assert_allclose(out.e_xy_m[due, 0], (vx * t_cap + 0.001 * rows)[due], atol=1e-12)
+        np.testing.assert_allclose(out.e_xy_m[due, 1], (vy * t_cap + 0.0005 * rows)[due], atol=1e-12)
+        np.testing.assert_array_equal(out.e_xy_m[~due], 0.0)
+        seen |= out.valid
+    assert seen.all()
+
+
+def test_frame_clock_is_decoupled_from_the_control_step() -> None:
+    """At f fps with a random phase, capture times are phase + j / f: ages show the frame grid, not the 20 Hz one."""
+    n, steps = 400, 200
+    cfg = ideal(frame_rate_min_hz=30.0, frame_rate_max_hz=30.0, latency_min_steps=2, latency_max_steps=2)
+    det = detector(n, cfg, seed=21)
+    phase = det.frame_phase_s.copy()
+    assert np.all((phase >= 0.0) & (phase < 1.0 / 30.0))
+    caps = []
+    for k in range(1, steps + 1):
+        out = det.step(below(n))
+        caps.append(np.where(out.valid, k * DT - out.age_s, np.nan))
+    t = np.array(caps)
+    j = (t - phase[None, :]) * 30.0
+    ok = np.isfinite(j)
+    np.testing.assert_allclose(j[ok], np.round(j[ok]), atol=1e-6)  # on the 30 fps grid of each row
+    # one delivery per control step (the newest frame of the interval): 1.5 frames per interval at 30 fps
+    assert ok[4:].all()
+    gaps = np.diff(np.round(j[4:, 0]))
+    assert set(np.unique(gaps)) <= {1.0, 2.0} and abs(gaps.mean() - 1.5) < 0.05
+
+
+def test_per_episode_frame_rate_dropout_and_noise_spread() -> None:
+    """Frame rate, dropout and noise std are drawn per episode, uniform over their configured ranges."""
+    n = 40_000
+    cfg = dataclasses.replace(MarkerConfig(), dropout_prob=0.2, dropout_prob_spread=0.1, noise_sigma_spread=0.5)
+    det = detector(n, cfg, seed=22)
+    for values, lo, hi in (
+        (det.frame_rate_hz, cfg.frame_rate_min_hz, cfg.frame_rate_max_hz),
+        (det.dropout_prob, 0.1, 0.3),
+        (det.noise_sigma_m, 0.5 * cfg.noise_sigma_m, 1.5 * cfg.noise_sigma_m),
+    ):
+        assert values.min() >= lo - 1e-9 and values.max() <= hi + 1e-9
+        # uniform: mean at the centre, std (hi - lo) / sqrt(12), within 5 standard errors
+        sd = (hi - lo) / math.sqrt(12.0)
+        assert abs(values.mean() - 0.5 * (lo + hi)) < Z * sd / math.sqrt(n)
+        assert abs(values.std() - sd) < Z * sd / math.sqrt(n)
+    # the spread is clipped to [0, 1]
+    det2 = detector(1000, dataclasses.replace(cfg, dropout_prob=0.02, dropout_prob_spread=0.1), seed=23)
+    assert det2.dropout_prob.min() == 0.0
 
 
 def test_never_delivered_before_latency_steps_after_reset() -> None:
-    """After a mid-run reset of some rows, they deliver nothing for `latency` steps, then only post-reset frames."""
+    """After a mid-run reset of some rows, they deliver nothing for `latency` steps, then only post-reset frames.
+
+    With the camera at the control rate and phase in [0, dt), interval k after a reset holds exactly one
+    frame, so the delivered truth is the trajectory at that frame's capture time (linear in between).
+    """
     n = 200
     det = detector(n, ideal(), seed=3)
     k = 0
@@ -119,7 +192,7 @@ def test_never_delivered_before_latency_steps_after_reset() -> None:
         det.step(frame(k))
         k += 1
     idx = np.arange(0, n, 2)
-    det.reset(idx)
+    det.reset(idx, frame(k - 1)[idx])
     lat = det.latency_steps.copy()
     k_reset = k
     for j in range(12):
@@ -127,21 +200,25 @@ def test_never_delivered_before_latency_steps_after_reset() -> None:
         assert not np.any(out.valid[idx][j < lat[idx]]), j
         ok = j >= lat[idx]
         assert np.all(out.valid[idx][ok])
-        np.testing.assert_array_equal(out.e_xy_m[idx][ok, 0], 0.01 * (k - lat[idx][ok]))
-        assert np.all(k - lat[idx][ok] >= k_reset)
+        # truth moves by 0.01 m per step; the capture lies in the interval (k - lat - 1, k - lat] steps
+        x = out.e_xy_m[idx][ok, 0]
+        assert np.all(x <= 0.01 * (k - lat[idx][ok]) + 1e-12) and np.all(x > 0.01 * (k - lat[idx][ok] - 1) - 1e-12)
+        assert np.all(k - lat[idx][ok] - 1 >= k_reset - 1)
         # rows that were not reset keep delivering throughout
         assert np.all(out.valid[1::2])
         k += 1
 
 
-def test_zero_latency_delivers_the_current_frame() -> None:
-    """latency_min = latency_max = 0: the frame captured this step is delivered this step."""
+def test_zero_latency_delivers_the_current_interval() -> None:
+    """latency_min = latency_max = 0: the newest frame captured in this interval is delivered this step."""
     det = detector(3, ideal(latency_min_steps=0, latency_max_steps=0), seed=0)
     e = below(3)
     e[:, 0] = [0.1, 0.2, 0.3]
+    det.reset(np.arange(3), e)  # constant truth: the interpolation at the capture time gives e
     out = det.step(e)
     assert np.all(out.valid)
-    np.testing.assert_array_equal(out.e_xy_m[:, 0], [0.1, 0.2, 0.3])
+    assert np.all(out.age_s >= 0.0) and np.all(out.age_s < DT)
+    np.testing.assert_allclose(out.e_xy_m[:, 0], [0.1, 0.2, 0.3])
 
 
 # ----------------------------------------------------------------------------- dropout and noise
@@ -149,7 +226,10 @@ def test_zero_latency_delivers_the_current_frame() -> None:
 
 @pytest.mark.parametrize("p", [0.15, 0.4])
 def test_dropout_rate_matches_config(p: float) -> None:
-    """Among in-view frames due for delivery, a fraction dropout_prob is missing (binomial tolerance)."""
+    """Among in-view frames due for delivery, a fraction dropout_prob is missing (binomial tolerance).
+
+    One frame per interval (camera at the control rate), so a dropped frame is a step without delivery.
+    """
     n, steps = 5_000, 20
     cfg = ideal(dropout_prob=p)
     det = detector(n, cfg, seed=4)
@@ -172,8 +252,13 @@ def test_default_dropout_is_0_15() -> None:
 def test_marker_noise_std_matches_config(sigma: float) -> None:
     """The delivered x-y error (bias walk off) has zero mean and std noise_sigma per axis, with default dropout."""
     n, steps = 4_000, 14
-    cfg = dataclasses.replace(MarkerConfig(), noise_sigma_m=sigma, bias_walk_sigma_m_sqrt_s=0.0)
+    cfg = dataclasses.replace(
+        MarkerConfig(), noise_sigma_m=sigma, noise_sigma_spread=0.0, bias_walk_sigma_m_s=0.0, camera_height_m=0.0
+    )
     det = detector(n, cfg, seed=5)
+    truth0 = below(n)
+    truth0[:, :2] = 0.3
+    det.reset(np.arange(n), truth0)
     errs = []
     for _ in range(steps):
         truth = below(n)
@@ -205,32 +290,51 @@ def test_invalid_frames_report_zero() -> None:
 
 @pytest.mark.parametrize("walk", [0.005, 0.02])
 def test_marker_bias_random_walk_drift_rate(walk: float) -> None:
-    """The marker bias is 0 at reset and its std after T seconds is walk * sqrt(T) (over many rows)."""
+    """The marker bias is 0 at reset and walks N(0, (walk dt)^2) per control step (the paper's m/s unit).
+
+    A frame of control interval m (captured in ((m - 1) dt, m dt]) carries the bias after m - 1 increments.
+    """
     n, steps = 6_000, 100
-    cfg = ideal(bias_walk_sigma_m_sqrt_s=walk)
+    cfg = ideal(bias_walk_sigma_m_s=walk)
     det = detector(n, cfg, seed=7)
     np.testing.assert_array_equal(det.bias_m, 0.0)
     lat = det.latency_steps
     z_all = []
-    for k in range(steps):
+    for k in range(1, steps + 1):
         out = det.step(below(n))
-        if k in (40, steps - 1):
-            # the delivered frame was captured at step k - lat, after (k - lat) walk increments
-            t_capture = (k - lat) * DT
-            z = out.e_xy_m / (walk * np.sqrt(t_capture))[:, None]
+        if k in (41, steps):
+            increments = k - lat - 1
+            z = out.e_xy_m / (walk * DT * np.sqrt(increments))[:, None]
             z_all.append(z.ravel())
     for z in z_all:
         assert abs(z.std() - 1.0) < std_tol(1.0, z.size)
         assert abs(z.mean()) < Z / math.sqrt(z.size)
-    # the detector's own bias state after `steps` steps: std walk * sqrt(steps * dt)
-    expected = walk * math.sqrt(steps * DT)
+    # the detector's own bias state after `steps` steps: std walk * dt * sqrt(steps)
+    expected = walk * DT * math.sqrt(steps)
     assert abs(det.bias_m.std() - expected) < std_tol(expected, 2 * n)
+
+
+def test_marker_bias_optional_diffusion() -> None:
+    """bias_walk_sigma_m_sqrt_s adds N(0, sigma^2 dt) per step: std sigma sqrt(T) after T seconds."""
+    n, steps, sigma = 6_000, 100, 0.005
+    det = detector(n, ideal(bias_walk_sigma_m_sqrt_s=sigma), seed=17)
+    for _ in range(steps):
+        det.step(below(n))
+    expected = sigma * math.sqrt(steps * DT)
+    assert abs(det.bias_m.std() - expected) < std_tol(expected, 2 * n)
+
+
+def test_default_bias_walk_is_the_papers_half_centimetre_per_second() -> None:
+    """Paper: sigma_walk = 0.5 cm/s, read in its own unit; the diffusion reading is off by default."""
+    cfg = MarkerConfig()
+    assert cfg.bias_walk_sigma_m_s == 0.005
+    assert cfg.bias_walk_sigma_m_sqrt_s == 0.0
 
 
 def test_reset_zeroes_the_marker_bias() -> None:
     """reset() sets the bias of the reset rows back to zero and leaves the others."""
     n = 10
-    det = detector(n, ideal(bias_walk_sigma_m_sqrt_s=0.05), seed=8)
+    det = detector(n, ideal(bias_walk_sigma_m_s=1.0), seed=8)
     for _ in range(10):
         det.step(below(n))
     before = det.bias_m.copy()
@@ -244,7 +348,7 @@ def test_reset_zeroes_the_marker_bias() -> None:
 
 def test_cone_default_axis_angle_boundary() -> None:
     """Straight-down camera: in view iff the off-axis angle is below fov_half_angle (margin 1e-6 rad)."""
-    cfg = MarkerConfig()
+    cfg = dataclasses.replace(MarkerConfig(), camera_height_m=0.0)
     rng = np.random.default_rng(9)
     n = 20_000
     half = math.radians(cfg.fov_half_angle_deg)
@@ -261,7 +365,7 @@ def test_cone_default_axis_angle_boundary() -> None:
 @pytest.mark.parametrize("half_deg", [10.0, 35.0, 60.0])
 def test_cone_tilted_camera_axis(half_deg: float) -> None:
     """With an arbitrary (tilted) unit camera axis, in view iff the angle to that axis is below the half-angle."""
-    cfg = dataclasses.replace(MarkerConfig(), fov_half_angle_deg=half_deg)
+    cfg = dataclasses.replace(MarkerConfig(), fov_half_angle_deg=half_deg, camera_height_m=0.0)
     rng = np.random.default_rng(10)
     n = 20_000
     axis = unit(rng.normal(size=(n, 3)))
@@ -274,7 +378,7 @@ def test_cone_tilted_camera_axis(half_deg: float) -> None:
 
 def test_cone_tilted_axis_differs_from_straight_down() -> None:
     """A marker straight below is lost when the camera tilts by more than the half-angle, kept when by less."""
-    cfg = MarkerConfig()  # 35 deg half-angle
+    cfg = dataclasses.replace(MarkerConfig(), camera_height_m=0.0)  # 35 deg half-angle
     e = np.array([[0.0, 0.0, -2.0], [0.0, 0.0, -2.0]])
     tilt = np.radians([34.0, 36.0])
     axis = np.stack([np.sin(tilt), np.zeros(2), -np.cos(tilt)], axis=1)
@@ -287,14 +391,14 @@ def test_cone_tilted_axis_differs_from_straight_down() -> None:
 
 def test_marker_behind_camera_never_in_view() -> None:
     """A marker above the camera (opposite the optical axis) is never seen."""
-    cfg = dataclasses.replace(MarkerConfig(), fov_half_angle_deg=89.0)
+    cfg = dataclasses.replace(MarkerConfig(), fov_half_angle_deg=89.0, camera_height_m=0.0)
     e = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 2.0], [1.0, 0.0, 0.0]])
     assert not marker_in_view(e, cfg).any()
 
 
 def test_cone_range_limits() -> None:
     """On the axis, the marker is decoded iff min_range <= distance <= max_range."""
-    cfg = dataclasses.replace(MarkerConfig(), min_range_m=0.4, max_range_m=6.0)
+    cfg = dataclasses.replace(MarkerConfig(), min_range_m=0.4, max_range_m=6.0, camera_height_m=0.0)
     d = np.array([0.4 * (1 - 1e-9), 0.4 * (1 + 1e-9), 3.0, 6.0 * (1 - 1e-9), 6.0 * (1 + 1e-9), 50.0])
     e = np.zeros((d.size, 3))
     e[:, 2] = -d
@@ -305,26 +409,30 @@ def test_cone_range_limits() -> None:
 
 
 def test_detector_loses_marker_exactly_when_it_leaves_the_cone() -> None:
-    """A child drifting sideways: frames stay valid until the truth leaves the cone, then stop `latency` steps later."""
+    """A child drifting sideways: frames stay valid until the truth leaves the cone, then stop `latency` steps later.
+
+    The frames of each interval are tested at their own capture times (interpolated truth), so the last
+    delivered frame is the last one captured inside the cone.
+    """
     n, steps, h = 8, 60, 1.5
-    cfg = ideal()
+    cfg = ideal(frame_rate_min_hz=30.0, frame_rate_max_hz=30.0)
     det = detector(n, cfg, seed=11)
     lat = det.latency_steps.copy()
     half = math.radians(cfg.fov_half_angle_deg)
-    speed = 0.04  # m per step
-    x = speed * np.arange(steps)
-    angle = np.arctan2(x, h)
-    assert np.all(np.abs(angle - half) > 1e-6)
-    k_exit = int(np.argmax(angle > half))
-    assert 0 < k_exit < steps - 9
-    for k in range(steps):
+    speed = 0.8  # m/s
+    t_exit = h * math.tan(half) / speed
+    last = np.full(n, -1.0)
+    for k in range(1, steps + 1):
         e = np.zeros((n, 3))
-        e[:, 0] = x[k]
+        e[:, 0] = speed * k * DT
         e[:, 2] = -h
         out = det.step(e)
-        capture = k - lat
-        expected = (capture >= 0) & (capture < k_exit)
-        np.testing.assert_array_equal(out.valid, expected, err_msg=f"step {k}")
+        t_cap = k * DT - out.age_s
+        assert np.all(t_cap[out.valid] < t_exit)
+        last = np.where(out.valid, t_cap, last)
+    # the last frame delivered is the last one captured before the exit (one frame period before it at most)
+    assert np.all(last > t_exit - 1.0 / 30.0 - 1e-9)
+    assert np.all(steps * DT - lat * DT > t_exit + DT)
 
 
 def test_detector_uses_the_given_camera_axis() -> None:
@@ -332,6 +440,7 @@ def test_detector_uses_the_given_camera_axis() -> None:
     n = 4
     det = detector(n, ideal(latency_min_steps=0, latency_max_steps=0), seed=12)
     e = below(n)
+    det.reset(np.arange(n), e)
     tilt = np.radians([0.0, 20.0, 34.9, 35.1])
     axis = np.stack([np.sin(tilt), np.zeros(n), -np.cos(tilt)], axis=1)
     out = det.step(e, axis)
@@ -344,5 +453,21 @@ def test_same_seed_same_readings() -> None:
     for _ in range(2):
         det = detector(50, MarkerConfig(), seed=13)
         outs.append([det.step(below(50)).e_xy_m for _ in range(15)])
+    assert any(np.any(o != 0.0) for o in outs[0])
     for a, b in zip(*outs):
         np.testing.assert_array_equal(a, b)
+
+
+def test_camera_height_moves_the_cone_apex_up_the_body_axis() -> None:
+    """The cone starts camera_height_m above the landing-gear point: a marker just off-axis at a small gap stays in view."""
+    cfg = dataclasses.replace(MarkerConfig(), camera_height_m=0.12)
+    # 0.06 m below the feet, 0.05 m aside: 40 deg from the feet, 15 deg from the camera
+    e = np.array([[0.05, 0.0, -0.06]])
+    assert marker_in_view(e, cfg)[0]
+    assert not marker_in_view(e, dataclasses.replace(cfg, camera_height_m=0.0))[0]
+    # the apex follows a tilted body: camera axis tilted 20 deg about y, apex at -h * axis from the feet
+    tilt = math.radians(20.0)
+    axis = np.array([[math.sin(tilt), 0.0, -math.cos(tilt)]])
+    apex = -0.12 * axis[0]
+    target = apex + 2.0 * axis[0]  # on the optical axis, 2 m from the camera
+    assert marker_in_view(target[None, :], cfg, axis)[0]

@@ -8,10 +8,14 @@ The estimate of the child-to-deck vector e = p_M - p_C (world ENU, m) is
   predicted with the relative velocity (carrier broadcast minus child navigation
   velocity) and corrected with gain ``rtk_gain``. RTK is never switched off.
 * ``c`` is the vision/range correction on top of RTK. Each delivered marker detection
-  is compared with the RTK estimate *at its capture time* (frames are time-stamped;
-  a ring buffer keeps the recent RTK estimates) and ``c_xy`` moves towards the
-  difference with gain ``marker_gain``. A valid range sample (deck under the beam,
-  close to the RTK height) updates ``c_z`` the same way.
+  is compared with an RTK estimate and ``c_xy`` moves towards the difference with gain
+  ``marker_gain``. In the paper's configuration (``latency_compensation`` off) that is the
+  *current* RTK estimate: a stale detection is used as it is, and its staleness is left
+  to the policy through s_V and tau_V. With ``latency_compensation`` on (skydock's
+  improvement) it is the RTK estimate *at the frame's capture time* (frames are
+  time-stamped; a ring buffer keeps the recent RTK estimates, interpolated linearly
+  between control instants). A valid range sample (deck under the beam, close to the RTK
+  height) updates ``c_z`` the same way.
 * When no new marker observation arrives, the last valid contribution ``c_xy`` is
   kept, ``s_V = 0`` and ``tau_V`` (age of the last accepted observation, s) grows, so
   staleness is explicit to the policy and the gate.
@@ -49,7 +53,7 @@ class RelativeStateEstimator:
         self.cfg = cfg
         self.dt = dt_s
         self.tau_cap = tau_cap_s
-        self.depth = max(history_steps, 0) + 1
+        self.depth = max(history_steps, 0) + 2  # capture times reach back up to history_steps + 1 steps
         self.e_rtk_f = np.zeros((n, 3), dtype=dtype)
         self.c = np.zeros((n, 3), dtype=dtype)
         self.tau_v = np.full(n, tau_cap_s, dtype=dtype)
@@ -74,7 +78,7 @@ class RelativeStateEstimator:
         v_rel_m_s: np.ndarray,
         marker_e_xy_m: np.ndarray,
         marker_valid: np.ndarray,
-        marker_age_steps: np.ndarray,
+        marker_age_s: np.ndarray,
         range_gap_m: np.ndarray,
         range_valid: np.ndarray,
     ) -> EstimatorOutput:
@@ -82,7 +86,8 @@ class RelativeStateEstimator:
 
         e_rtk_m (N, 3): RTK carrier minus child position; v_rel_m_s (N, 3): carrier minus
         child velocity; marker_* from the detector; range_gap_m (N,): measured gap from
-        the child's landing gear to the deck (range minus mounting offset; ignored where not valid).
+        the child's landing gear to the deck (range minus mounting offset; ignored where not valid);
+        marker_age_s (N,): time since the delivered frame was captured (s).
         """
         cfg = self.cfg
         ft = self.c.dtype.type
@@ -93,8 +98,15 @@ class RelativeStateEstimator:
         self._hist[slot] = f[:, :2]
 
         if cfg.latency_compensation:
-            src = (self._k - np.minimum(marker_age_steps, self.depth - 1)) % self.depth
-            ref_xy = self._hist.reshape(-1, 2)[src * self._hist.shape[1] + self._rows]
+            # RTK estimate at the capture time, between the control instants i0 and i0 + 1 steps ago
+            age_steps = np.clip(np.asarray(marker_age_s, dtype=np.float64) / self.dt, 0.0, self.depth - 1.0)
+            i0 = np.minimum(np.floor(age_steps).astype(np.int64), self.depth - 2)
+            frac = (age_steps - i0).astype(ft)[:, None]
+            flat = self._hist.reshape(-1, 2)
+            n = self._hist.shape[1]
+            near = flat[((self._k - i0) % self.depth) * n + self._rows]
+            far = flat[((self._k - i0 - 1) % self.depth) * n + self._rows]
+            ref_xy = near + frac * (far - near)
         else:
             ref_xy = f[:, :2]
         # rows without a delivery may carry 0 or NaN: they must not touch the correction
@@ -102,7 +114,7 @@ class RelativeStateEstimator:
         gain = np.where(marker_valid, np.where(self.ever_seen, ft(cfg.marker_gain), ft(1.0)), ft(0.0))
         self.c[:, :2] += gain[:, None] * innov_xy
         self.ever_seen |= marker_valid
-        age_s = (marker_age_steps * self.dt).astype(ft)
+        age_s = np.asarray(marker_age_s).astype(ft)
         self.tau_v = np.minimum(np.where(marker_valid, age_s, self.tau_v + self.dt), ft(self.tau_cap))
         self.s_v = marker_valid.astype(ft)
 

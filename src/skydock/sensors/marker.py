@@ -1,16 +1,32 @@
 """Fiducial-marker detector on the child's downward camera.
 
-Model (paper, "Simulation environment and sensor models"): a frame is captured every
-control step; it sees the marker only inside the camera's detection cone and range, and
-is dropped with probability ``dropout_prob``. A seen frame measures the planar
-child-to-deck vector e_xy (world axes, m) plus Gaussian noise and a slowly drifting bias
-(random walk). It is delivered ``latency`` control steps later, the latency drawn per
-episode from [latency_min_steps, latency_max_steps]. Each delivery carries its age, as
-a time-stamped frame does on the vehicle.
+Model (paper, "Simulation environment and sensor models" and "Mother-child hardware"):
+
+* the camera captures frames at its own rate ``f`` (drawn per episode in
+  [frame_rate_min_hz, frame_rate_max_hz]; the paper's detector runs "at up to 30 fps"),
+  with a random phase, decoupled from the 20 Hz control step. The relative position at a
+  frame's capture time is interpolated linearly between the two control instants around it;
+* a frame sees the marker only inside the camera's detection cone and decode range, and is
+  dropped with the episode's dropout probability (drawn per episode around the nominal
+  value: "randomizes camera visibility");
+* a seen frame measures the planar child-to-deck vector e_xy (world axes, m) plus Gaussian
+  noise (std drawn per episode around the nominal 1.5 cm) and a slowly drifting bias
+  (random walk in the paper's unit, 0.5 cm/s: per control step N(0, (sigma dt)^2));
+* every frame is delivered ``latency`` control steps after its capture (latency drawn per
+  episode from [latency_min_steps, latency_max_steps], the paper's 1-8 steps). At each
+  control step the detector hands over the newest detection that has become available since
+  the previous step, with its age (delivery time minus capture time, s), as a time-stamped
+  frame does on the vehicle. A control step in which no new detection arrived delivers
+  nothing (``valid`` False): the estimator then keeps the last contribution, s_V = 0 and
+  tau_V grows.
+
+With latency L steps, the frames available at control step k are exactly those captured
+during control interval k - L, so a ring buffer holds, per interval, its newest valid frame.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,10 +40,17 @@ DOWN_W = np.array([0.0, 0.0, -1.0])
 def marker_in_view(e_rel_W_m: np.ndarray, cfg: MarkerConfig, cam_axis_W: np.ndarray | None = None) -> np.ndarray:
     """True where the deck marker lies inside the camera cone and decode range.
 
-    ``e_rel_W_m`` (N, 3) is the vector from the camera to the marker in world ENU;
-    ``cam_axis_W`` (N, 3) the unit optical axis (default straight down).
+    ``e_rel_W_m`` (N, 3) is the vector from the child's landing-gear reference point to the
+    marker in world ENU; the camera sits ``camera_height_m`` above that point along the body z
+    axis, looking along ``cam_axis_W`` (N, 3), the unit optical axis (default straight down).
     """
-    ex, ey, ez = e_rel_W_m[:, 0], e_rel_W_m[:, 1], e_rel_W_m[:, 2]
+    h = cfg.camera_height_m
+    if cam_axis_W is None:
+        ex, ey, ez = e_rel_W_m[:, 0], e_rel_W_m[:, 1], e_rel_W_m[:, 2] - h
+    else:
+        ex = e_rel_W_m[:, 0] + h * cam_axis_W[:, 0]
+        ey = e_rel_W_m[:, 1] + h * cam_axis_W[:, 1]
+        ez = e_rel_W_m[:, 2] + h * cam_axis_W[:, 2]
     dist2 = ex * ex + ey * ey + ez * ez
     if cam_axis_W is None:
         along = -ez
@@ -39,17 +62,27 @@ def marker_in_view(e_rel_W_m: np.ndarray, cfg: MarkerConfig, cam_axis_W: np.ndar
     return in_cone & (dist2 <= cfg.max_range_m**2) & (dist2 >= cfg.min_range_m**2)
 
 
+def frames_per_interval(cfg: MarkerConfig, dt_s: float) -> int:
+    """Largest number of frames one control interval can hold at the highest frame rate."""
+    return max(1, math.ceil(cfg.frame_rate_max_hz * dt_s - 1e-9) + 1)
+
+
 @dataclass
 class MarkerReading:
     """What the detector delivers this step (batched)."""
 
     e_xy_m: np.ndarray  # (N, 2) measured planar child-to-deck vector, world axes; 0 where not valid
-    valid: np.ndarray  # (N,) a detection was delivered this step
-    age_steps: np.ndarray  # (N,) control steps since that frame was captured (its latency)
+    valid: np.ndarray  # (N,) a new detection was delivered this step
+    age_s: np.ndarray  # (N,) time since that frame was captured (s); meaningful where valid
 
 
 class MarkerDetector:
-    """Batched detector with per-row latency ring buffer, dropout, noise and bias walk."""
+    """Batched detector: per-row frame clock, latency ring buffer, dropout, noise and bias walk.
+
+    Per-step random numbers (drawn by the caller or from ``rng``): ``w`` (M + 1, N, 2)
+    standard normals (the noise of the M frame slots of the interval, then the bias walk) and
+    ``u`` (M, N) uniforms (dropout per frame slot), with M = :func:`frames_per_interval`.
+    """
 
     def __init__(
         self, n: int, cfg: MarkerConfig, dt_s: float, rng: np.random.Generator, dtype: Any = np.float64
@@ -58,24 +91,42 @@ class MarkerDetector:
         self.rng = rng
         self.dtype = dtype
         self.n = n
+        self.dt = dt_s
+        self.slots = frames_per_interval(cfg, dt_s)
         self.depth = cfg.latency_max_steps + 1
         self._val = np.zeros((self.depth, n, 2), dtype=dtype)
         self._ok = np.zeros((self.depth, n), dtype=bool)
+        self._t_cap = np.zeros((self.depth, n))  # capture time of the interval's newest valid frame, s since reset
         self.latency_steps = np.full(n, cfg.latency_min_steps, dtype=np.int64)
+        self.frame_rate_hz = np.full(n, cfg.frame_rate_max_hz)
+        self.frame_phase_s = np.zeros(n)
+        self.dropout_prob = np.full(n, cfg.dropout_prob, dtype=dtype)
+        self.noise_sigma_m = np.full(n, cfg.noise_sigma_m, dtype=dtype)
         self.bias_m = np.zeros((n, 2), dtype=dtype)
         self.steps_since_reset = np.zeros(n, dtype=np.int64)
+        self._e_prev = np.zeros((n, 3), dtype=dtype)
         self._k = 0
         self._rows = np.arange(n)
-        self._walk_std = cfg.bias_walk_sigma_m_sqrt_s * np.sqrt(dt_s)
+        self._walk_std = math.sqrt((cfg.bias_walk_sigma_m_s * dt_s) ** 2 + cfg.bias_walk_sigma_m_sqrt_s**2 * dt_s)
 
-    def reset(self, idx: np.ndarray) -> None:
-        """New episode for rows ``idx``: new latency, zero bias, empty pipeline."""
-        self.latency_steps[idx] = self.rng.integers(
-            self.cfg.latency_min_steps, self.cfg.latency_max_steps + 1, size=idx.shape[0]
-        )
+    def reset(self, idx: np.ndarray, e_rel_W_m: np.ndarray | None = None) -> None:
+        """New episode for rows ``idx``: new latency, frame clock, dropout and noise level; zero bias; empty pipeline.
+
+        ``e_rel_W_m`` (k, 3): the true relative position at the reset (start of the first interval).
+        """
+        c, k = self.cfg, idx.shape[0]
+        self.latency_steps[idx] = self.rng.integers(c.latency_min_steps, c.latency_max_steps + 1, size=k)
+        u = self.rng.random((k, 4))
+        rate = c.frame_rate_min_hz + u[:, 0] * (c.frame_rate_max_hz - c.frame_rate_min_hz)
+        self.frame_rate_hz[idx] = rate
+        self.frame_phase_s[idx] = u[:, 1] / rate
+        p = c.dropout_prob + c.dropout_prob_spread * (2.0 * u[:, 2] - 1.0)
+        self.dropout_prob[idx] = np.clip(p, 0.0, 1.0)
+        self.noise_sigma_m[idx] = c.noise_sigma_m * (1.0 + c.noise_sigma_spread * (2.0 * u[:, 3] - 1.0))
         self.bias_m[idx] = 0.0
         self.steps_since_reset[idx] = 0
         self._ok[:, idx] = False
+        self._e_prev[idx] = 0.0 if e_rel_W_m is None else e_rel_W_m
 
     def step(
         self,
@@ -84,24 +135,46 @@ class MarkerDetector:
         w: np.ndarray | None = None,
         u: np.ndarray | None = None,
     ) -> MarkerReading:
-        """Capture a frame of the true relative position (N, 3) and deliver the one due now.
+        """Capture the frames of the interval that ends now (true relative position (N, 3) now) and deliver.
 
-        ``w`` (2, N, 2) standard normals (noise, bias walk) and ``u`` (N,) uniforms
-        (dropout) may be given instead of drawn from ``rng``.
+        ``w`` (M + 1, N, 2) standard normals and ``u`` (M, N) uniforms may be given instead of
+        drawn from ``rng``.
         """
-        n = self.n
+        n, dt, M = self.n, self.dt, self.slots
         if w is None or u is None:
-            w = self.rng.standard_normal((2, n, 2), dtype=self.dtype)
-            u = self.rng.random(n, dtype=self.dtype)
-        seen = marker_in_view(e_rel_W_m, self.cfg, cam_axis_W) & (u >= self.cfg.dropout_prob)
+            w = self.rng.standard_normal((M + 1, n, 2), dtype=self.dtype)
+            u = self.rng.random((M, n), dtype=self.dtype)
+        # frames j with capture time phase + j / f in (t0, t1] (times since the episode's reset)
+        t1 = (self.steps_since_reset + 1) * dt
+        t0 = t1 - dt
+        f, phase = self.frame_rate_hz, self.frame_phase_s
+        j_hi = np.floor((t1 - phase) * f + 1e-9)
+        j_lo = np.floor((t0 - phase) * f + 1e-9) + 1.0
         slot = self._k % self.depth
-        self._val[slot] = e_rel_W_m[:, :2] + self.bias_m + self.cfg.noise_sigma_m * w[0]
-        self._ok[slot] = seen
-        flat = ((self._k - self.latency_steps) % self.depth) * n + self._rows  # (slot, row) in the flat buffer
+        val = self._val[slot]
+        ok = self._ok[slot]
+        t_cap = self._t_cap[slot]
+        ok[:] = False
+        e_prev = self._e_prev
+        for m in range(M - 1, -1, -1):  # oldest slot first: the newest valid frame is written last
+            j = j_hi - m
+            present = (j >= j_lo) & (j >= 0.0)
+            t_j = phase + j / f
+            lam = ((t_j - t0) / dt).astype(self.dtype)
+            e_j = e_prev + lam[:, None] * (e_rel_W_m - e_prev)
+            seen = present & marker_in_view(e_j, self.cfg, cam_axis_W) & (u[m] >= self.dropout_prob)
+            if seen.any():
+                meas = e_j[:, :2] + self.bias_m + self.noise_sigma_m[:, None] * w[m]
+                val[seen] = meas[seen]
+                t_cap[seen] = t_j[seen]
+                ok |= seen
+        flat = ((self._k - self.latency_steps) % self.depth) * n + self._rows  # (slot, row) in the flat buffers
         valid = self._ok.reshape(-1)[flat] & (self.steps_since_reset >= self.latency_steps)
         e_xy = self._val.reshape(-1, 2)[flat]
         e_xy *= valid[:, None]
+        age = np.where(valid, t1 - self._t_cap.reshape(-1)[flat], 0.0)
         self._k += 1
         self.steps_since_reset += 1
-        self.bias_m += self._walk_std * w[1]
-        return MarkerReading(e_xy_m=e_xy, valid=valid, age_steps=self.latency_steps.copy())
+        self.bias_m += self._walk_std * w[M]
+        self._e_prev = np.array(e_rel_W_m, dtype=self.dtype, copy=True)
+        return MarkerReading(e_xy_m=e_xy, valid=valid, age_s=age.astype(self.dtype))
