@@ -41,7 +41,8 @@ PAPER_DEFAULTS: dict[str, Any] = {
     "sensors.marker.latency_max_steps": 8,
     "sensors.marker.dropout_prob": 0.15,
     "sensors.marker.noise_sigma_m": 0.015,
-    "sensors.marker.bias_walk_sigma_m_sqrt_s": 0.005,
+    "sensors.marker.bias_walk_sigma_m_s": 0.005,
+    "sensors.marker.frame_rate_max_hz": 30.0,
     "sensors.range.noise_sigma_m": 0.02,
     "sensors.range.dropout_prob": 0.04,
     # disturbances

@@ -115,7 +115,14 @@ class RelativeBiasConfig:
 
 @dataclass(frozen=True)
 class MarkerConfig:
-    """Downward camera + fiducial detector on the child: latency, dropout, noise, drifting bias, cone."""
+    """Downward camera + fiducial detector on the child: frame rate, latency, dropout, noise, drifting bias, cone.
+
+    Frames are captured at the detector's own rate (paper: "up to 30 fps"), decoupled from the
+    20 Hz control step; each frame is delivered ``latency`` control steps after its capture and
+    carries its capture time. Dropout probability and noise level are drawn per episode around
+    the paper's nominal values (the paper's trainer "randomizes camera visibility and marker
+    measurement noise").
+    """
 
     latency_min_steps: int = param(
         1,
@@ -133,13 +140,37 @@ class MarkerConfig:
         paper=SEC_SIM,
         doc="Largest detection latency (1-8 steps = 50-400 ms).",
     )
+    frame_rate_min_hz: float = param(
+        20.0,
+        unit="Hz",
+        lo=1.0,
+        hi=240.0,
+        doc="Lowest detector frame rate (sampled per episode): an OpenMV QR detector at QVGA runs 20-30 fps "
+        "depending on the scene; the paper gives only the upper value.",
+    )
+    frame_rate_max_hz: float = param(
+        30.0,
+        unit="Hz",
+        lo=1.0,
+        hi=240.0,
+        paper=SEC_HW,
+        doc="Highest detector frame rate ('QR-code fiducial detector at up to 30 fps').",
+    )
     dropout_prob: float = param(
         0.15,
         unit="1",
         lo=0.0,
         hi=1.0,
         paper=SEC_SIM,
-        doc="Per-frame dropout probability (blur, partial occlusion).",
+        doc="Nominal per-frame dropout probability (blur, partial occlusion).",
+    )
+    dropout_prob_spread: float = param(
+        0.10,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Per-episode dropout probability uniform in [nominal - spread, nominal + spread], clipped to [0, 1] "
+        "(camera visibility randomised per episode; width a choice).",
     )
     noise_sigma_m: float = param(
         0.015,
@@ -147,15 +178,32 @@ class MarkerConfig:
         lo=0.0,
         hi=1.0,
         paper=SEC_SIM,
-        doc="Additive Gaussian noise std of marker x-y.",
+        doc="Nominal additive Gaussian noise std of marker x-y.",
     )
-    bias_walk_sigma_m_sqrt_s: float = param(
+    noise_sigma_spread: float = param(
+        0.5,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Per-episode noise std uniform in nominal x [1 - spread, 1 + spread] (measurement noise randomised "
+        "per episode; width a choice).",
+    )
+    bias_walk_sigma_m_s: float = param(
         0.005,
-        unit="m/sqrt(s)",
+        unit="m/s",
         lo=0.0,
         hi=1.0,
         paper=SEC_SIM,
-        doc="Random-walk intensity of the marker x-y bias (the paper's 0.5 cm/s).",
+        doc="Random walk of the marker x-y bias in the paper's unit (0.5 cm/s): each control step the bias "
+        "moves by N(0, (sigma dt)^2) per axis.",
+    )
+    bias_walk_sigma_m_sqrt_s: float = param(
+        0.0,
+        unit="m/sqrt(s)",
+        lo=0.0,
+        hi=1.0,
+        doc="Optional extra diffusion of the marker bias, N(0, sigma^2 dt) per step (the earlier 0.5 cm/sqrt(s) "
+        "reading of the paper's walk; off by default).",
     )
     fov_half_angle_deg: float = param(
         35.0,
@@ -166,6 +214,14 @@ class MarkerConfig:
     )
     max_range_m: float = param(6.0, unit="m", lo=0.1, hi=100.0, doc="Farthest distance at which the marker is decoded.")
     min_range_m: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="Nearest distance at which the marker is decoded.")
+    camera_height_m: float = param(
+        0.12,
+        unit="m",
+        lo=0.0,
+        hi=2.0,
+        doc="Camera's optical centre above the child's landing-gear reference point, along the body z axis "
+        "(mounted under the body): the detection cone starts there, not at the feet.",
+    )
 
 
 @dataclass(frozen=True)
@@ -256,7 +312,16 @@ class GustConfig:
         lo=0.0,
         hi=50.0,
         paper=SEC_SIM,
-        doc="Stationary std at full curriculum difficulty (per-episode std uniform in [0, this]).",
+        doc="Stationary std at full curriculum difficulty ('standard deviation up to 1.5 N at full curriculum "
+        "difficulty': read as the level at difficulty 1, scaled by the difficulty below it).",
+    )
+    level_min_fraction: float = param(
+        1.0,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Per-episode gust std uniform in [fraction, 1] x difficulty x sigma_max_n: 1 (default) is the paper's "
+        "reading (every episode at the full level); 0 draws the level uniformly in [0, sigma_max_n] (the earlier reading).",
     )
     correlation_time_s: float = param(1.0, unit="s", lo=0.01, hi=100.0, doc="OU correlation time.")
     vertical_fraction: float = param(
@@ -282,7 +347,8 @@ class CarrierMotionConfig:
         lo=0.0,
         hi=10.0,
         paper=SEC_PPO,
-        doc="Std of the carrier's random (OU) acceleration (paper: 'randomizes carrier acceleration'; magnitude a choice).",
+        doc="Largest std of the carrier's random (OU) acceleration; per episode uniform in [0, this] x difficulty "
+        "(paper: 'randomizes carrier acceleration'; magnitude a choice).",
     )
     accel_correlation_time_s: float = param(
         2.0, unit="s", lo=0.01, hi=100.0, doc="Correlation time of the carrier acceleration."
@@ -423,8 +489,8 @@ class SuccessConfig:
         unit="m",
         lo=0.0,
         hi=1.0,
-        paper=SEC_PPO,
-        doc="Seated-height corridor: capture is evaluated once the landing-gear gap to the deck is below this.",
+        doc="Seated-height corridor: capture is evaluated once the landing-gear gap to the deck is below this "
+        "(the paper names the corridor but gives no height).",
     )
     abort_radius_m: float = param(
         3.0,
@@ -447,11 +513,13 @@ class EpisodeConfig:
     """One terminal-recovery episode."""
 
     time_limit_s: float = param(
-        20.0,
+        12.0,
         unit="s",
         lo=0.5,
         hi=600.0,
-        doc="Time limit (truncation). Longest expected approach: 3.5 m descent plus 1.8 m lateral plus gated final descent, about 10 s.",
+        doc="Time limit (truncation). The paper gives no value, but its failures are gate time-outs in which a "
+        "pause or a > 2 s hover at the gate boundary costs the episode, so the budget has a few seconds of slack "
+        "over a typical approach (median ~9 s for the teacher in MuJoCo): 12 s. `skydock sweep` shows 6-20 s.",
     )
     tau_v_cap_s: float = param(
         2.0,
@@ -540,9 +608,11 @@ class EstimatorConfig:
         doc="Range samples further than this from the RTK height are rejected (beam off the deck).",
     )
     latency_compensation: bool = param(
-        True,
+        False,
         unit="-",
-        doc="Compare a marker detection with the RTK estimate at its capture time (frames are time-stamped).",
+        doc="skydock's improvement, off in the paper's configuration: compare a marker detection with the RTK "
+        "estimate at its capture time (frames are time-stamped). Off, a delivered detection is compared with the "
+        "current RTK estimate and the staleness (s_V, tau_V) is left to the policy, as in the paper.",
     )
 
 
@@ -600,6 +670,69 @@ class GateConfig:
         doc="While the gate is closed the child settles this far above the gate height (margin for the height "
         "estimate's error and the velocity loop's overshoot), so it never crosses the gate height unauthorised.",
     )
+    descent_speed_max_m_s: float = param(
+        0.20,
+        unit="m/s",
+        lo=0.01,
+        hi=5.0,
+        doc="Authorised descent is limited to this relative speed, whatever the policy commands: the gate bounds "
+        "the touchdown speed below the 0.35 m/s capture limit with margin for the wake and gusts.",
+    )
+    speed_governor_kp: float = param(
+        1.0,
+        unit="1",
+        lo=0.0,
+        hi=20.0,
+        doc="Proportional gain of the gate's descent-speed governor on the measured relative vertical speed "
+        "below the allowed minimum (closed: the hold law's; open: -descent_speed_max).",
+    )
+    speed_governor_ki_1_s: float = param(
+        4.0,
+        unit="1/s",
+        lo=0.0,
+        hi=100.0,
+        doc="Integral gain of the descent-speed governor: removes the steady sink that the wake and gusts cause "
+        "through a velocity loop without integral action (damping ~0.9 with tau = 0.32 s).",
+    )
+    speed_governor_max_m_s: float = param(
+        1.0,
+        unit="m/s",
+        lo=0.0,
+        hi=10.0,
+        doc="Largest upward correction of the governor's integral term (anti-windup).",
+    )
+    contact_height_m: float = param(
+        0.12,
+        unit="m",
+        lo=0.0,
+        hi=5.0,
+        doc="Below this estimated gap the last part of the descent needs the contact conditions (estimated radius "
+        "below contact_radius_m, lateral speed below contact_vxy_max_m_s), so no touchdown happens outside the "
+        "capture envelope (r < 0.16 m, v_xy < 0.28 m/s); a pause there climbs back to this height.",
+    )
+    contact_radius_m: float = param(
+        0.14,
+        unit="m",
+        lo=0.0,
+        hi=5.0,
+        doc="Estimated planar radius the contact conditions require (inside the 0.16 m capture radius, margin for "
+        "the estimate's error).",
+    )
+    contact_motion_margin: float = param(
+        1.0,
+        unit="1",
+        lo=0.0,
+        hi=10.0,
+        doc="In the contact conditions the estimated radius is enlarged by this times tau_V times the measured "
+        "lateral speed: how far the child may have moved since the marker frame the estimate rests on.",
+    )
+    contact_vxy_max_m_s: float = param(
+        0.25,
+        unit="m/s",
+        lo=0.0,
+        hi=5.0,
+        doc="Measured lateral relative speed the contact conditions require (inside the 0.28 m/s capture limit).",
+    )
 
 
 @dataclass(frozen=True)
@@ -624,7 +757,15 @@ class TeacherConfig:
     """Stabilising velocity-feedback teacher (the warm-start expert); hand-tuned on training seeds."""
 
     kp_xy_1_s: float = param(4.0, unit="1/s", lo=0.0, hi=20.0, doc="Lateral position gain.")
-    kd_xy: float = param(0.2, unit="1", lo=0.0, hi=5.0, doc="Lateral relative-velocity damping.")
+    kd_xy: float = param(
+        2.0,
+        unit="1",
+        lo=0.0,
+        hi=5.0,
+        doc="Lateral relative-velocity damping: at least k_p times the largest marker latency (0.4 s), because "
+        "without latency compensation the estimate lags by about that latency times the relative velocity "
+        "(tuned in MuJoCo on training seeds: 94 % success at kp 4, kd 2 vs 40 % at kd 0.2).",
+    )
     vxy_max_m_s: float = param(1.2, unit="m/s", lo=0.0, hi=20.0, doc="Lateral relative speed limit.")
     descend_radius_m: float = param(
         0.12,
@@ -667,7 +808,9 @@ class PDConfig:
     kp_xy_1_s: float = param(1.0, unit="1/s", lo=0.0, hi=20.0, doc="Lateral proportional gain.")
     kd_xy: float = param(0.3, unit="1", lo=0.0, hi=5.0, doc="Lateral derivative gain (on relative velocity).")
     kp_z_1_s: float = param(0.8, unit="1/s", lo=0.0, hi=20.0, doc="Vertical proportional gain on the estimated gap.")
-    vz_max_m_s: float = param(0.6, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed limit.")
+    vz_max_m_s: float = param(
+        0.3, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed limit (below the 0.35 m/s capture limit)."
+    )
     descend_radius_m: float = param(0.3, unit="m", lo=0.0, hi=5.0, doc="Descend only within this estimated radius.")
     vz_min_m_s: float = param(
         0.1, unit="m/s", lo=0.0, hi=5.0, doc="Descent speed added to k_pz * gap so the child reaches the deck."
@@ -783,15 +926,30 @@ class TrainingConfig:
     seed: int = param(
         0, unit="-", lo=0, hi=2**31 - 1, doc="Training seed (simulator streams in the training seed space, torch)."
     )
+    world: str = param(
+        "rigid",
+        unit="-",
+        choices=("rigid", "terminal"),
+        paper=SEC_SIM,
+        doc="World the warm start and PPO run in: the MuJoCo rigid-body world, as the paper ('All training and "
+        "policy transfer take place inside a MuJoCo physics environment'), or the fast first-order surrogate.",
+    )
     bc: BCConfig = section(BCConfig)
     ppo: PPOConfig = section(PPOConfig)
     checkpoint_episodes: int = param(
-        500,
+        256,
         unit="episodes",
         lo=0,
         hi=1_000_000,
-        paper=SEC_PPO,
-        doc="Deterministic checkpoint evaluation after every update, on independent episodes (own seed space, not the held-out set).",
+        doc="Episodes of each deterministic checkpoint evaluation, on independent episodes at full difficulty "
+        "(own seed space, not the held-out set; the paper evaluates checkpoints but gives no count).",
+    )
+    checkpoint_every: int = param(
+        2,
+        unit="updates",
+        lo=1,
+        hi=100_000,
+        doc="Checkpoint evaluation after every this many PPO updates (and always after the warm start and the last update).",
     )
     select: str = param(
         "final",
@@ -812,6 +970,12 @@ class TrainingConfig:
 class TuningConfig:
     """Search of the PD baseline's gains (Optuna TPE) on tuning seeds at full difficulty."""
 
+    world: str = param(
+        "rigid",
+        unit="-",
+        choices=("rigid", "terminal"),
+        doc="World the PD gains are tuned in: the same as the policy's training world (matched baseline).",
+    )
     seed: int = param(0, unit="-", lo=0, hi=2**31 - 1, doc="Tuning seed (episodes in the tuning seed space; sampler).")
     trials: int = param(40, unit="trials", lo=1, hi=100_000, doc="Gain sets tried.")
     episodes_per_trial: int = param(
@@ -827,6 +991,13 @@ class TuningConfig:
 class EvaluationConfig:
     """Held-out evaluation."""
 
+    world: str = param(
+        "rigid",
+        unit="-",
+        choices=("rigid", "terminal"),
+        paper=SEC_SIM,
+        doc="World of the held-out evaluation (the paper evaluates in MuJoCo); `skydock evaluate --world` overrides it.",
+    )
     episodes: int = param(
         2000, unit="episodes", lo=1, hi=10_000_000, paper=SEC_PPO, doc="Held-out episodes per controller."
     )
@@ -875,6 +1046,8 @@ class SkydockConfig:
 _CROSS_CHECKS: tuple[tuple[str, str], ...] = (
     ("sensors.marker.latency_min_steps", "sensors.marker.latency_max_steps"),
     ("sensors.marker.min_range_m", "sensors.marker.max_range_m"),
+    ("sensors.marker.frame_rate_min_hz", "sensors.marker.frame_rate_max_hz"),
+    ("autonomy.gate.contact_height_m", "autonomy.gate.gate_height_m"),
     ("disturbances.wake.k_dw_min_n", "disturbances.wake.k_dw_max_n"),
     ("carrier.tilt_osc_freq_min_hz", "carrier.tilt_osc_freq_max_hz"),
     ("initial.planar_radius_min_m", "initial.planar_radius_max_m"),

@@ -271,13 +271,13 @@ def test_never_authorised_unless_paper_inequalities_held_for_dwell(data: tuple[n
 @settings(max_examples=200, deadline=None)
 @given(cmd=st.floats(-3, 3), gap=st.floats(-0.5, 6.0), authorized=st.booleans())
 def test_supervise_vertical_pointwise(cmd: float, gap: float, authorized: bool) -> None:
-    """Authorised: untouched. Not: never more descent than commanded, no descent below the hold height
-    (gate height + hold margin) but a climb back to it, and above it no command that would cross it within
-    one control period."""
+    """Authorised: descent limited to 0.20 m/s, everything else untouched. Not: never more descent than
+    commanded, no descent below the hold height (gate height + hold margin) but a climb back to it, and above
+    it no command that would cross it within one control period."""
     cfg = GateConfig()
     out = float(supervise_vertical(np.array([cmd]), np.array([gap]), np.array([authorized]), cfg)[0])
     if authorized:
-        assert out == cmd
+        assert out == (cmd if cmd >= -0.20 else -0.20)
         return
     assert out >= cmd
     hold = cfg.gate_height_m + cfg.hold_margin_m  # a closed gate holds the child this high
@@ -315,7 +315,10 @@ def test_supervise_vertical_batched_and_uses_config() -> None:
     gap = np.array([0.5, 1.0, 1.2, 3.0, 0.2])
     auth = np.array([False, False, False, False, False])
     np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg), [1.0, 0.0, -0.4, -1.0, 1.6], atol=1e-15)
-    np.testing.assert_array_equal(supervise_vertical(cmd, gap, ~auth, cfg), cmd)
+    # authorised: only the descent speed is limited (descent_speed_max_m_s)
+    np.testing.assert_allclose(supervise_vertical(cmd, gap, ~auth, cfg), [-0.2, -0.2, -0.2, -0.2, 0.4])
+    fast = dataclasses.replace(cfg, descent_speed_max_m_s=5.0)
+    np.testing.assert_array_equal(supervise_vertical(cmd, gap, ~auth, fast), cmd)
     # the hold margin raises the height a closed gate settles at
     cfg_m = dataclasses.replace(cfg, hold_margin_m=0.1)
     np.testing.assert_allclose(supervise_vertical(cmd, gap, auth, cfg_m), [1.2, 0.2, -0.2, -1.0, 1.8], atol=1e-15)
@@ -342,3 +345,112 @@ def test_gate_hold_height_follows_withdrawals() -> None:
     np.testing.assert_allclose(gate.hold_height_m, [0.25, top])  # the second climbs back to the hold height
     gate.update(bad, np.array([0.1, 0.7]))  # pushed down while closed: the hold height stays
     np.testing.assert_allclose(gate.hold_height_m, [0.25, top])
+
+
+# ----------------------------------------------------------------------------- contact conditions and governor
+
+
+def test_contact_conditions_tighten_below_the_contact_height() -> None:
+    """Below contact_height_m the lateral condition needs r_hat + tau_V v_xy < 0.14 m and v_xy < 0.25 m/s."""
+    cfg = GateConfig()
+    assert (cfg.contact_height_m, cfg.contact_radius_m, cfg.contact_vxy_max_m_s) == (0.12, 0.14, 0.25)
+    tilt = np.zeros((6, 2))
+    r = np.array([0.15, 0.15, 0.13, 0.13, 0.10, 0.10])
+    tau = np.array([0.2, 0.2, 0.2, 0.2, 0.5, 0.5])
+    vxy = np.array([0.05, 0.05, 0.05, 0.05, 0.26, 0.05])
+    gap = np.array([0.30, 0.10, 0.10, 0.10, 0.10, 0.10])
+    vz = np.zeros(6)
+    c = gate_conditions(r, tau, tilt, vz, vxy, cfg, gap)
+    # row 0 above the contact height: the paper's r_gate = 0.20 m; row 1: 0.15 m fails the contact radius
+    assert c[0, 0] and not c[1, 0]
+    # row 2: 0.13 + 0.2 * 0.05 = 0.14 is not below 0.14; row 3 identical without tau*v margin
+    assert not c[2, 0]
+    no_margin = dataclasses.replace(cfg, contact_motion_margin=0.0)
+    assert gate_conditions(r, tau, tilt, vz, vxy, no_margin, gap)[3, 0]
+    # row 4: 0.26 m/s fails the contact speed (0.25) though it passes the paper's 0.30; row 5 passes both
+    assert not c[4, 3] and c[5, 3] and c[5, 0]
+    # without the gap argument the paper's four conditions alone are evaluated
+    np.testing.assert_array_equal(gate_conditions(r, tau, tilt, vz, vxy, cfg)[:, 0], r < 0.20)
+
+
+def test_pause_below_the_contact_height_climbs_back_to_it() -> None:
+    """Authorisation withdrawn at gap 0.05 m: the hold height becomes the contact height, not the gap."""
+    cfg = GateConfig()
+    gate = SafetyGate(3, cfg, DT)
+    gate.reset(np.arange(3), np.array([0.3, 0.3, 0.3]))
+    ok = np.ones((3, 4), dtype=bool)
+    for _ in range(gate.required_steps + 1):
+        gate.update(ok, np.full(3, 0.3))
+    assert gate.authorized.all()
+    gate.update(np.zeros((3, 4), dtype=bool), np.array([0.05, 0.30, 0.55]))
+    np.testing.assert_allclose(gate.hold_height_m, [0.12, 0.30, cfg.gate_height_m + cfg.hold_margin_m])
+    # the hold law then climbs: at 0.05 m with a hold at 0.12 m the floor is +2/s * 0.07 m
+    v = gate.supervise(np.full(3, -1.0), np.array([0.05, 0.30, 0.55]), np.zeros(3))
+    assert v[0] == pytest.approx(2.0 * 0.07 + 1.0 * 0.14 + 4.0 * 0.14 * DT)
+
+
+def _first_order_touchdown(
+    gate: SafetyGate, cmds: list[float], tau: float, f_n: float, gap0: float, v0: float, noise: list[float]
+) -> float | None:
+    """Vertical child motion (first-order velocity response, force ``f_n`` + wake) under the gate; touchdown speed."""
+    m, wake = 1.9, 2.0
+    gap, v = gap0, v0
+    for k in range(400):
+        cmd = cmds[k % len(cmds)]
+        meas = v + noise[k % len(noise)]
+        ref = float(gate.supervise(np.array([cmd]), np.array([gap]), np.array([meas]))[0])
+        f = f_n - wake * math.exp(-max(gap, 0.0) / 0.6)  # the carrier wake pulls down, strongest at the deck
+        a = math.exp(-DT / tau)
+        v_ss = ref + tau * f / m
+        gap += v_ss * DT + (v - v_ss) * tau * (1.0 - a)
+        v = v_ss + (v - v_ss) * a
+        if gap <= 0.0:
+            return v
+    return None
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    cmds=st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=40),
+    tau=st.floats(0.16, 0.32),
+    gust_n=st.floats(-1.5, 1.5),
+    gap0=st.floats(0.45, 0.8),
+    v0=st.floats(-0.34, 0.1),
+    noise=st.lists(st.floats(-0.06, 0.06), min_size=1, max_size=20),
+)
+def test_governor_bounds_the_touchdown_speed_under_maximum_wake(
+    cmds: list[float], tau: float, gust_n: float, gap0: float, v0: float, noise: list[float]
+) -> None:
+    """Authorised throughout from around the gate height (where descent is authorised) with |v_z| below the
+    gate's 0.35 m/s, any command sequence, the strongest wake (k_dw = 2 N at the deck), a steady vertical gust
+    of up to 2 sigma (1.5 N) either way, the slowest or fastest velocity response and bounded
+    velocity-measurement noise: every touchdown is slower than the capture envelope's 0.35 m/s."""
+    gate = SafetyGate(1, GateConfig(), DT)
+    gate.authorized[:] = True
+    v_td = _first_order_touchdown(gate, cmds, tau, gust_n, gap0, v0, noise)
+    if v_td is not None:
+        assert abs(v_td) < 0.35
+
+
+def test_governor_is_needed_without_it_the_wake_makes_a_hard_touchdown() -> None:
+    """The same worst case without the governor's feedback (kp = ki = 0) touches down faster than 0.35 m/s."""
+    cfg = dataclasses.replace(GateConfig(), speed_governor_kp=0.0, speed_governor_ki_1_s=0.0)
+    gate = SafetyGate(1, cfg, DT)
+    gate.authorized[:] = True
+    v_td = _first_order_touchdown(gate, [-1.0], 0.32, -1.5, 0.5, -0.2, [0.0])
+    assert v_td is not None and abs(v_td) > 0.35
+
+
+def test_governor_integral_unwinds_when_the_child_is_slower_than_allowed() -> None:
+    """The integral term only corrects sinking: measured speeds above the floor bleed it back to zero."""
+    gate = SafetyGate(1, GateConfig(), DT)
+    gate.authorized[:] = True
+    for _ in range(20):  # sinking at 0.5 m/s: the integral builds
+        gate.supervise(np.array([-1.0]), np.array([0.3]), np.array([-0.5]))
+    assert gate.governor_m_s[0] > 0.5
+    for _ in range(60):  # now hovering (0 m/s > -0.2 m/s floor): it unwinds to 0
+        out = gate.supervise(np.array([-1.0]), np.array([0.3]), np.array([0.0]))
+    assert gate.governor_m_s[0] == 0.0
+    assert out[0] == pytest.approx(-0.2)
+    gate.reset(np.array([0]))
+    assert gate.governor_m_s[0] == 0.0

@@ -12,6 +12,19 @@ failure withdraws authorisation at once (and restarts the dwell): the child then
 its height until all recover (an active hold, see :func:`supervise_vertical`). A closed
 gate holds the child ``hold_margin_m`` above ``gate_height_m``; above that the child may
 descend, but not past it.
+
+Two additions of skydock's (config values, not the paper's) make the gate prevent every
+unsafe contact rather than only pause an unsafe descent:
+
+* **contact conditions**: below ``contact_height_m`` the lateral and speed conditions
+  tighten to ``contact_radius_m`` and ``contact_vxy_max_m_s``, inside the capture envelope
+  (r < 0.16 m, v_xy < 0.28 m/s; the paper's r_gate = 0.20 m and 0.30 m/s lie outside it),
+  and a pause there climbs back to ``contact_height_m`` instead of hovering over the deck;
+* **descent-speed governor** (:meth:`SafetyGate.supervise`): authorised descent is limited
+  to ``descent_speed_max_m_s``, and a PI law on the *measured* relative vertical speed keeps
+  the child from sinking faster than the limit (or than the hold law while closed) when the
+  carrier's wake and gusts pull it down, whatever the velocity loop's own disturbance
+  rejection.
 """
 
 from __future__ import annotations
@@ -41,14 +54,30 @@ def gate_conditions(
     v_rel_z_m_s: np.ndarray,
     v_rel_xy_m_s: np.ndarray,
     cfg: GateConfig,
+    gap_hat_m: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(N, 4) truth table of the four conditions; ``carrier_tilt_rad`` is (N, 2) roll, pitch."""
+    """(N, 4) truth table of the four conditions; ``carrier_tilt_rad`` is (N, 2) roll, pitch.
+
+    With ``gap_hat_m`` (estimated landing-gear gap, m), rows below ``contact_height_m`` use the
+    contact conditions: the radius, enlarged by ``contact_motion_margin * tau_V * v_xy`` (how far
+    the child may have moved since the frame the estimate rests on), below ``contact_radius_m``,
+    and the lateral speed below ``contact_vxy_max_m_s`` (the tighter of each pair).
+    """
     tilt_max = math.radians(cfg.tilt_max_deg)
+    r_max: float | np.ndarray = cfg.r_gate_m
+    vxy_max: float | np.ndarray = cfg.vxy_max_m_s
+    r_check = r_xy_m
+    if gap_hat_m is not None:
+        low = gap_hat_m < cfg.contact_height_m
+        r_max = np.where(low, min(cfg.r_gate_m, cfg.contact_radius_m), cfg.r_gate_m)
+        vxy_max = np.where(low, min(cfg.vxy_max_m_s, cfg.contact_vxy_max_m_s), cfg.vxy_max_m_s)
+        margin = cfg.contact_motion_margin * np.minimum(tau_v_s, cfg.tau_max_s) * v_rel_xy_m_s
+        r_check = np.where(low, r_xy_m + margin, r_xy_m)
     out = np.empty((r_xy_m.shape[0], 4), dtype=bool)
-    out[:, 0] = r_xy_m < cfg.r_gate_m
+    out[:, 0] = r_check < r_max
     out[:, 1] = tau_v_s < cfg.tau_max_s
     out[:, 2] = (np.abs(carrier_tilt_rad[:, 0]) < tilt_max) & (np.abs(carrier_tilt_rad[:, 1]) < tilt_max)
-    out[:, 3] = (np.abs(v_rel_z_m_s) < cfg.vz_max_m_s) & (v_rel_xy_m_s < cfg.vxy_max_m_s)
+    out[:, 3] = (np.abs(v_rel_z_m_s) < cfg.vz_max_m_s) & (v_rel_xy_m_s < vxy_max)
     return out
 
 
@@ -65,19 +94,26 @@ class SafetyGate:
         # height (gap above the deck, m) a closed gate holds each row at: the hold height (gate height
         # + margin), or, when authorisation was withdrawn below the gate height, the height it happened at
         self.hold_height_m = np.full(n, self.hold_top_m)
+        self.dt = dt_s
+        # integral term of the descent-speed governor (upward correction, m/s)
+        self.governor_m_s = np.zeros(n)
 
     def _hold_for(self, gap_hat_m: np.ndarray) -> np.ndarray:
         """Hold height for a pause at ``gap_hat_m``: where it is below the gate height, else the hold height.
 
         A child paused between the gate height and the hold height climbs back to the hold height
-        rather than hovering on the gate plane, where noise alone would carry it across.
+        rather than hovering on the gate plane, where noise alone would carry it across; one paused
+        below the contact height climbs back to the contact height rather than hovering over the deck.
         """
-        return np.where(gap_hat_m < self.cfg.gate_height_m, gap_hat_m, self.hold_top_m)
+        c = self.cfg
+        below = np.maximum(gap_hat_m, c.contact_height_m)
+        return np.where(gap_hat_m < c.gate_height_m, below, self.hold_top_m)
 
     def reset(self, idx: np.ndarray, gap_hat_m: np.ndarray | None = None) -> None:
         """Rows ``idx`` start unauthorised, held per :meth:`_hold_for` (the hold height if no gap is given)."""
         self.dwell_steps[idx] = 0
         self.authorized[idx] = False
+        self.governor_m_s[idx] = 0.0
         self.hold_height_m[idx] = self.hold_top_m if gap_hat_m is None else self._hold_for(gap_hat_m)
 
     def update(self, conditions: np.ndarray, gap_hat_m: np.ndarray | None = None) -> GateStatus:
@@ -95,6 +131,41 @@ class SafetyGate:
                 np.where(closed_now, self._hold_for(gap_hat_m), self.hold_height_m),
             )
         return GateStatus(conditions, all_ok, self.authorized.copy(), self.dwell_steps.copy())
+
+    def supervise(self, v_rel_z_cmd_m_s: np.ndarray, gap_hat_m: np.ndarray, v_rel_z_meas_m_s: np.ndarray) -> np.ndarray:
+        """The gate applied to a commanded relative vertical velocity (N,), m/s up positive, with the governor.
+
+        The allowed minimum (:func:`vertical_floor`) is enforced on the command and, through a PI
+        law on the measured relative vertical speed ``v_rel_z_meas_m_s`` falling below it, on the
+        child's actual motion: when the wake or a gust makes the child sink faster than allowed, the
+        command is raised until the measured speed is back at the limit. Call once per control step.
+        """
+        c = self.cfg
+        floor = vertical_floor(gap_hat_m, self.authorized, c, self.hold_height_m)
+        excess = floor - v_rel_z_meas_m_s  # > 0: sinking faster than allowed
+        self.governor_m_s = np.clip(
+            self.governor_m_s + c.speed_governor_ki_1_s * excess * self.dt, 0.0, c.speed_governor_max_m_s
+        )
+        governed = floor + c.speed_governor_kp * np.maximum(excess, 0.0) + self.governor_m_s
+        return np.maximum(v_rel_z_cmd_m_s, governed)
+
+
+def vertical_floor(
+    gap_hat_m: np.ndarray,
+    authorized: np.ndarray,
+    cfg: GateConfig,
+    hold_height_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """Lowest relative vertical velocity (m/s, up positive) the gate allows, per row.
+
+    Authorised: ``-descent_speed_max_m_s``. Closed: the hold law towards ``hold_height_m`` (the
+    gate height plus ``hold_margin`` if not given): ``-approach_gain * (gap - hold)`` above the hold
+    height (a limited descent that settles on it) and ``hold_gain * (hold - gap)`` below it (a climb).
+    """
+    hold = cfg.gate_height_m + cfg.hold_margin_m if hold_height_m is None else hold_height_m
+    above = gap_hat_m - hold
+    closed = np.where(above >= 0.0, -cfg.approach_gain_1_s * above, -cfg.hold_gain_1_s * above)
+    return np.where(authorized, -cfg.descent_speed_max_m_s, closed)
 
 
 def supervise_vertical(
@@ -114,9 +185,7 @@ def supervise_vertical(
     height, which limits descent so the child settles there without crossing it, and to
     ``hold_gain * (hold - gap)`` below it: a disturbance that pushes the child down is
     corrected by climbing back (an active height hold, not just a zero-velocity command).
-    Authorised commands are untouched.
+    Authorised commands are limited to ``descent_speed_max_m_s`` of descent. This is the
+    command limit alone, without the governor on the measured speed (:meth:`SafetyGate.supervise`).
     """
-    hold = cfg.gate_height_m + cfg.hold_margin_m if hold_height_m is None else hold_height_m
-    above = gap_hat_m - hold
-    floor = np.where(above >= 0.0, -cfg.approach_gain_1_s * above, -cfg.hold_gain_1_s * above)
-    return np.where(authorized, v_rel_z_cmd_m_s, np.maximum(v_rel_z_cmd_m_s, floor))
+    return np.maximum(v_rel_z_cmd_m_s, vertical_floor(gap_hat_m, authorized, cfg, hold_height_m))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from skydock.config_base import SEC_GATE, SEC_MISSION, SEC_OUTDOOR, param, section, validate_section
+from skydock.config_base import SEC_MISSION, param, section, validate_section
 from skydock.errors import ConfigError
 
 SCENARIOS = ("near", "translating")
@@ -48,16 +48,15 @@ class ScenarioConfig:
     sortie_waypoints_enu_m: str = param(
         "22,12,3; 40,18,3; 30,-8,3",
         unit="m",
-        paper=_EXP1,
         doc="Child sortie waypoints 'x,y,z; ...' (ENU, relative to the release point; z above the deployment "
-        "altitude). The default reaches ~44 m horizontal separation (paper: 44.11 m).",
+        "altitude). A scenario input, not a paper value: sized so the logs show ~44 m horizontal separation "
+        "(paper: 44.11 m).",
     )
     carrier_path_enu_m: str = param(
         "1.2,1.13,0.6",
         unit="m",
-        paper=_EXP1,
-        doc="Carrier waypoints after release 'x,y,z; ...' (relative to the release point). Near region: ~1.65 m "
-        "drift and a climb to ~8.2 m AGL (paper).",
+        doc="Carrier waypoints after release 'x,y,z; ...' (relative to the release point). A scenario input sized "
+        "to the paper's near region: ~1.65 m drift and a climb to ~8.2 m AGL.",
     )
     carrier_speed_m_s: float = param(
         0.15, unit="m/s", lo=0.0, hi=10.0, doc="Carrier speed along its path after release."
@@ -70,9 +69,8 @@ class ScenarioConfig:
         unit="s",
         lo=0.0,
         hi=600.0,
-        paper=_EXP1,
-        doc="Child hover time at each sortie waypoint (its 'task' there); sets the independent flight time "
-        "(paper: ~87 s near, 63.5 s translating).",
+        doc="Child hover time at each sortie waypoint (its 'task' there); a scenario input that sets the "
+        "independent flight time (paper: ~87 s near, 63.5 s translating).",
     )
     bearing_jitter_deg: float = param(
         180.0,
@@ -93,26 +91,29 @@ class TranslatingScenarioConfig(ScenarioConfig):
     sortie_waypoints_enu_m: str = param(
         "15,-15,3; 25,-5,3",
         unit="m",
-        paper=_EXP2,
         doc="Child sortie waypoints 'x,y,z; ...' (ENU, relative to the release point; z above the deployment altitude).",
     )
     carrier_path_enu_m: str = param(
         "30,0,0.6",
         unit="m",
-        paper=_EXP2,
         doc="Carrier waypoints after release 'x,y,z; ...': it translates forward (~30 m), so a memorised release "
         "point would be an obsolete target.",
     )
     carrier_speed_m_s: float = param(
-        1.0, unit="m/s", lo=0.0, hi=10.0, paper=_EXP2, doc="Carrier speed along its path after release."
+        1.0,
+        unit="m/s",
+        lo=0.0,
+        hi=10.0,
+        doc="Carrier speed along its path after release (a scenario input: the paper says only "
+        "that the carrier translates forward).",
     )
     loiter_s: float = param(
         16.0,
         unit="s",
         lo=0.0,
         hi=600.0,
-        paper=_EXP2,
-        doc="Child hover time at each sortie waypoint; sets the independent flight time (paper: 63.48 s).",
+        doc="Child hover time at each sortie waypoint; a scenario input that sets the independent flight time "
+        "(paper: 63.48 s).",
     )
 
 
@@ -120,9 +121,7 @@ class TranslatingScenarioConfig(ScenarioConfig):
 class LinkConfig:
     """Carrier -> child telemetry broadcast of the carrier's RTK state (``mission.link.*``)."""
 
-    rate_hz: float = param(
-        10.0, unit="Hz", lo=0.5, hi=50.0, paper=SEC_MISSION, doc="Broadcast rate of the carrier's navigation state."
-    )
+    rate_hz: float = param(10.0, unit="Hz", lo=0.5, hi=50.0, doc="Broadcast rate of the carrier's navigation state.")
     latency_s: float = param(0.1, unit="s", lo=0.0, hi=2.0, doc="One-way latency of a broadcast packet.")
     loss_prob: float = param(0.05, unit="1", lo=0.0, hi=0.95, doc="Independent packet-loss probability.")
     timeout_s: float = param(
@@ -230,7 +229,6 @@ class MissionConfig:
         unit="m",
         lo=0.5,
         hi=10.0,
-        paper=SEC_GATE,
         doc="Stand-off point above the deck: where the return ends, the terminal phase starts and a retry climbs "
         "back to (inside the terminal policy's training range of initial heights).",
     )
@@ -245,11 +243,13 @@ class MissionConfig:
         0.4, unit="m/s", lo=0.05, hi=5.0, doc="... and the relative speed (RTK + broadcast) is below this."
     )
     terminal_timeout_s: float = param(
-        20.0,
+        12.0,
         unit="s",
         lo=1.0,
         hi=300.0,
-        doc="A terminal attempt that has not touched down by then is aborted (climb back to the stand-off point).",
+        doc="A terminal attempt that has not touched down by then is aborted (climb back to the stand-off point); "
+        "the terminal episode's time limit (episode.time_limit_s), so the policy's normalised time t_n stays in "
+        "the range it was trained on.",
     )
     abort_height_m: float = param(
         4.0,
@@ -259,9 +259,7 @@ class MissionConfig:
         doc="A terminal attempt is aborted if the estimated height above the deck exceeds this ...",
     )
     abort_radius_m: float = param(3.0, unit="m", lo=0.5, hi=20.0, doc="... or the estimated planar offset this.")
-    max_retries: int = param(
-        2, unit="-", lo=0, hi=20, paper=SEC_GATE, doc="Terminal attempts after the first before a safe hold."
-    )
+    max_retries: int = param(2, unit="-", lo=0, hi=20, doc="Terminal attempts after the first before a safe hold.")
     link_standoff_radius_m: float = param(
         5.0,
         unit="m",
@@ -277,13 +275,15 @@ class MissionConfig:
         0.0, unit="m", lo=-100.0, hi=100.0, doc="Ground height in the world frame (the ENU origin is on the ground)."
     )
     origin_lat_deg: float = param(
-        47.397742, unit="deg", lo=-90.0, hi=90.0, paper=SEC_OUTDOOR, doc="WGS-84 latitude of the ENU origin."
+        47.397742,
+        unit="deg",
+        lo=-90.0,
+        hi=90.0,
+        doc="WGS-84 latitude of the ENU origin (any site; the paper's is not given).",
     )
-    origin_lon_deg: float = param(
-        8.545594, unit="deg", lo=-180.0, hi=180.0, paper=SEC_OUTDOOR, doc="WGS-84 longitude of the ENU origin."
-    )
+    origin_lon_deg: float = param(8.545594, unit="deg", lo=-180.0, hi=180.0, doc="WGS-84 longitude of the ENU origin.")
     origin_alt_m: float = param(
-        488.0, unit="m", lo=-500.0, hi=9000.0, paper=SEC_OUTDOOR, doc="WGS-84 ellipsoidal height of the ENU origin."
+        488.0, unit="m", lo=-500.0, hi=9000.0, doc="WGS-84 ellipsoidal height of the ENU origin."
     )
     utc_start_s: float = param(
         1.78e9,
@@ -312,7 +312,6 @@ class MissionConfig:
         unit="s",
         lo=0.0,
         hi=5.0,
-        paper=SEC_GATE,
         doc="Gate invariant: a downward crossing of the gate height with the gate closed is a violation unless the "
         "gate was open within this time before (the velocity loop's stopping time after an immediate pause, ~3x "
         "the slowest response constant 0.32 s). Crossings inside the allowance are counted and reported apart.",

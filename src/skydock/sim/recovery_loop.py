@@ -27,7 +27,7 @@ import numpy as np
 from skydock.autonomy.action import blend_lateral, velocity_reference
 from skydock.autonomy.estimator import RelativeStateEstimator
 from skydock.autonomy.observation import OBS_DIM, build_observation
-from skydock.autonomy.safety_gate import SafetyGate, gate_conditions, supervise_vertical
+from skydock.autonomy.safety_gate import SafetyGate, gate_conditions
 from skydock.config import SkydockConfig
 from skydock.rng import component_rng
 from skydock.sensors import MarkerDetector, RangeSensor, RelativeStateBias, RTKReceiver
@@ -61,6 +61,7 @@ EPISODE_FIELDS: tuple[str, ...] = (
     "initial_radius_m",
     "initial_height_m",
     "first_marker_s",
+    "marker_wait_inside_s",
     "sv0_run_inside_max_s",
     "tau_exceeded_inside",
     "max_vxy_over_deck_m_s",
@@ -68,6 +69,7 @@ EPISODE_FIELDS: tuple[str, ...] = (
     "tilt_fail_s",
     "boundary_hold_max_s",
     "estimate_error_max_m",
+    "unsafe_contact",
 )
 
 
@@ -138,7 +140,14 @@ class Scenarios:
 
 
 def sample_scenarios(rng: dict[str, np.random.Generator], k: int, cfg: SkydockConfig, difficulty: float) -> Scenarios:
-    """Draw ``k`` episodes at curriculum ``difficulty`` from the ``initial``, ``gust/reset`` and ``carrier/reset`` streams."""
+    """Draw ``k`` episodes at curriculum ``difficulty`` from the ``initial``, ``gust/reset`` and ``carrier/reset`` streams.
+
+    Per episode: initial radius, bearing, height and velocity; response time constant; wake gain;
+    deck velocity; carrier tilt trim and oscillation; gust level (``level_min_fraction``: the
+    paper's reading puts every episode at the full level times the difficulty); carrier
+    acceleration level (uniform in [0, ``accel_sigma_m_s2``] times the difficulty). The camera's
+    per-episode randomisation (frame rate, latency, dropout, noise) is drawn by the marker model.
+    """
     d = difficulty
     g = rng["initial"]
     ic, cm = cfg.initial, cfg.carrier
@@ -158,11 +167,14 @@ def sample_scenarios(rng: dict[str, np.random.Generator], k: int, cfg: SkydockCo
     deg = math.pi / 180.0
     gust = cfg.disturbances.gust
     gr = rng["gust/reset"]
-    sig = np.asarray(d * gust.sigma_max_n * gr.random(k))
+    f_lo = gust.level_min_fraction
+    sig = np.asarray(d * gust.sigma_max_n * (f_lo + (1.0 - f_lo) * gr.random(k)))
     frac = np.array([1.0, 1.0, gust.vertical_fraction])
     w_child = gr.standard_normal((k, 3))
     w_carrier = gr.standard_normal((k, 3))
-    acc = d * cm.accel_sigma_m_s2 * np.array([1.0, 1.0, 0.0])
+    cr = rng["carrier/reset"]
+    accel_w0 = cr.standard_normal((k, 3))
+    acc = (d * cm.accel_sigma_m_s2 * cr.random(k))[:, None] * np.array([1.0, 1.0, 0.0])
     return Scenarios(
         e0_m=e0,
         v_rel0_m_s=d * ic.velocity_sigma_m_s * w[:, 0:3],
@@ -176,8 +188,8 @@ def sample_scenarios(rng: dict[str, np.random.Generator], k: int, cfg: SkydockCo
         gust_sigma_n=sig[:, None] * frac,
         gust_w0_child=w_child,
         gust_w0_carrier=w_carrier,
-        accel_sigma_m_s2=np.broadcast_to(acc, (k, 3)).copy(),
-        accel_w0=rng["carrier/reset"].standard_normal((k, 3)),
+        accel_sigma_m_s2=acc,
+        accel_w0=accel_w0,
     )
 
 
@@ -232,6 +244,7 @@ class RecoveryLoop:
         self.ended = np.zeros(n, dtype=bool)
         self.ep_return = np.zeros(n)
         self.v_M_meas = np.zeros((n, 3), dtype=F)
+        self.v_rel_z_meas = np.zeros(n, dtype=F)  # measured child-minus-carrier vertical velocity (gate governor)
         self.tilt_meas = np.zeros((n, 2), dtype=F)
         self.gap_hat = np.zeros(n, dtype=F)
         self.e_hat = np.zeros((n, 3), dtype=F)
@@ -264,8 +277,8 @@ class RecoveryLoop:
             (rng["rtk_carrier"], "normal", (n, 3)),
             (rng["relative_bias"], "normal", (n, 2)),
             (rng["telemetry"], "normal", (n, 5)),
-            (rng["marker"], "normal", (2, n, 2)),
-            (rng["marker"], "uniform", (n,)),
+            (rng["marker"], "normal", (self.marker.slots + 1, n, 2)),
+            (rng["marker"], "uniform", (self.marker.slots, n)),
             (rng["range"], "normal", (n,)),
             (rng["range"], "uniform", (n,)),
         ]
@@ -290,7 +303,7 @@ class RecoveryLoop:
         """
         c, k = self.cfg, idx.shape[0]
         self.rel_bias.reset(idx)
-        self.marker.reset(idx)
+        self.marker.reset(idx, p_M - p_C)
         self.gate.reset(idx)
         self.steps[idx] = 0
         self.a_z_prev[idx] = 0.0
@@ -320,6 +333,7 @@ class RecoveryLoop:
             pm = carrier_nav[0]
             self.v_M_meas[idx] = carrier_nav[1]
         e_rtk = pm - pc + self.rel_bias.b[idx]
+        self.v_rel_z_meas[idx] = vc[:, 2] - self.v_M_meas[idx, 2]
         self.estimator.reset(idx, e_rtk)
         self.e_hat[idx] = e_rtk
         self.gap_hat[idx] = -e_rtk[:, 2]
@@ -346,9 +360,7 @@ class RecoveryLoop:
         if self.use_blend:
             v_cmd[:, :2] = blend_lateral(v_cmd[:, :2], self.e_hat[:, :2], c.autonomy.blend)
         if self.gate_enabled:
-            v_cmd[:, 2] = supervise_vertical(
-                v_cmd[:, 2], self.gap_hat, self.gate.authorized, c.autonomy.gate, self.gate.hold_height_m
-            )
+            v_cmd[:, 2] = self.gate.supervise(v_cmd[:, 2], self.gap_hat, self.v_rel_z_meas)
         return a, velocity_reference(v_cmd, self.v_M_meas, c.autonomy.action)
 
     def observe(
@@ -416,12 +428,13 @@ class RecoveryLoop:
         rng_val, rng_ok = self.range.measure(true_range, w_rng, u_rng)
         if range_gap is not None:  # the world's own range sensor (same noise model, its geometry)
             rng_val, rng_ok = range_gap
-        est = self.estimator.update(e_rtk, self.v_M_meas - vc, mk.e_xy_m, mk.valid, mk.age_steps, rng_val, rng_ok)
+        est = self.estimator.update(e_rtk, self.v_M_meas - vc, mk.e_xy_m, mk.valid, mk.age_s, rng_val, rng_ok)
         self.e_hat = est.e_hat_m
         self.gap_hat = -est.e_hat_m[:, 2]
 
         # gate for the next command
         v_rel_meas = vc - self.v_M_meas
+        self.v_rel_z_meas = v_rel_meas[:, 2]
         r_hat = np.sqrt(est.e_hat_m[:, 0] ** 2 + est.e_hat_m[:, 1] ** 2)
         cond = gate_conditions(
             r_hat,
@@ -430,6 +443,7 @@ class RecoveryLoop:
             v_rel_meas[:, 2],
             np.sqrt(v_rel_meas[:, 0] ** 2 + v_rel_meas[:, 1] ** 2),
             c.autonomy.gate,
+            self.gap_hat,
         )
         status = self.gate.update(cond, self.gap_hat)
 
@@ -485,6 +499,8 @@ class RecoveryLoop:
             st["final_planar_speed_m_s"][done_rows] = vxy[done_rows]
             st["final_vertical_speed_m_s"][done_rows] = vz[done_rows]
             st["return"][done_rows] = self.ep_return[done_rows]
+            # a touchdown on the deck outside the capture envelope (the worlds may add their contact checks)
+            st["unsafe_contact"][done_rows] = crash[done_rows]
             episodes = {k: v[done_rows].copy() for k, v in st.items()}
             final_obs = obs.copy()
             if not self.auto_reset:
@@ -523,6 +539,8 @@ class RecoveryLoop:
         first = np.isnan(st["first_marker_s"]) & seen
         st["first_marker_s"][first] = t_s[first]
         inside = r < 0.5
+        # waiting inside the terminal region for the first marker observation (class 1's signature)
+        st["marker_wait_inside_s"] += dt * (inside & ~self.estimator.ever_seen)
         self._run_sv0 = np.where(inside & ~seen, self._run_sv0 + dt, 0.0)
         np.maximum(st["sv0_run_inside_max_s"], self._run_sv0, out=st["sv0_run_inside_max_s"])
         # the marker, once acquired, went stale again inside the terminal region
