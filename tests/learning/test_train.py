@@ -23,7 +23,9 @@ TINY = {
     "training.ppo.updates": 2,
     "training.ppo.minibatch_size": 64,
     "training.checkpoint_episodes": 16,
+    "training.checkpoint_every": 1,
     "training.torch_threads": 1,
+    "training.world": "terminal",
 }
 
 
@@ -50,10 +52,37 @@ def test_seeded_training_is_deterministic(tmp_path: Path) -> None:
         np.testing.assert_array_equal(Wa, Wb)
         np.testing.assert_array_equal(ba, bb)
     assert [r["mean_step_reward"] for r in a.rows[1:]] == [r["mean_step_reward"] for r in b.rows[1:]]
-    for name in ("training.csv", "policy.npz", "policy_final.npz", "train_metrics.json", "config.toml"):
+    for name in (
+        "training.csv",
+        "policy.npz",
+        "policy_bc.npz",
+        "policy_final.npz",
+        "train_metrics.json",
+        "config.toml",
+    ):
         assert (tmp_path / "a" / name).is_file()
+    # same seed, same config: byte-identical policy files (no wall-clock quantity inside)
+    for name in ("policy.npz", "policy_bc.npz"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     c = train(tiny_cfg(**{"training.seed": 1}), None, progress=False)
     assert not np.array_equal(a.policy.weights[0][0], c.policy.weights[0][0])
+
+
+def test_seeded_training_in_mujoco_is_deterministic() -> None:
+    """The paper's world: warm start and PPO in the MuJoCo rigid world, twice with one seed, give the same weights."""
+    from skydock.learning.train import train
+
+    cfg = tiny_cfg(**{"training.world": "rigid", "training.ppo.updates": 1, "training.bc.rounds": 1})
+    a = train(cfg, None, progress=False)
+    b = train(cfg, None, progress=False)
+    assert a.metrics["world"] == "rigid"
+    for (Wa, ba), (Wb, bb) in zip(a.policy.weights, b.policy.weights):
+        np.testing.assert_array_equal(Wa, Wb)
+        np.testing.assert_array_equal(ba, bb)
+    assert a.rows[1]["mean_step_reward"] == b.rows[1]["mean_step_reward"]
+    # the warm start alone is kept beside the PPO result, and it differs from it
+    assert not np.array_equal(a.policies["bc"].weights[0][0], a.policy.weights[0][0])
+    assert a.policies["bc"].meta["provenance"]["stage"] == "bc"
 
 
 def test_training_rows_cover_every_update_with_checkpoint_success() -> None:
@@ -69,6 +98,15 @@ def test_training_rows_cover_every_update_with_checkpoint_success() -> None:
     assert res.metrics["seeds"]["training"] == 0
 
 
+def test_checkpoints_every_k_updates_and_always_the_last() -> None:
+    """checkpoint_every = 2 over 3 updates: checkpoints at 0 (warm start), 2 and 3 (the last); NaN between."""
+    from skydock.learning.train import train
+
+    res = train(tiny_cfg(**{"training.checkpoint_every": 2, "training.ppo.updates": 3}), None, progress=False)
+    evaluated = [bool(np.isfinite(r["checkpoint_success_rate"])) for r in res.rows]
+    assert evaluated == [True, False, True, True]
+
+
 def test_warm_start_imitates_the_teacher() -> None:
     """After the warm start alone, the student's actions are close to the teacher's."""
     import torch
@@ -81,7 +119,9 @@ def test_warm_start_imitates_the_teacher() -> None:
     from skydock.rng import SEED_SPACE_CHECKPOINT
     from skydock.sim.terminal import TerminalRecoverySim
 
-    cfg = with_overrides(SkydockConfig(), {"training.bc.updates": 200, "training.bc.envs_per_round": 64})
+    cfg = with_overrides(
+        SkydockConfig(), {"training.bc.updates": 200, "training.bc.envs_per_round": 64, "training.world": "terminal"}
+    )
     venv = SB3TerminalVecEnv(TerminalRecoverySim(4, cfg))
     model = PPO("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs={"activation_fn": torch.nn.Tanh})
     teacher = TeacherController(cfg.autonomy)
@@ -96,8 +136,11 @@ def test_warm_start_imitates_the_teacher() -> None:
 def test_pd_tuning_runs_and_gains_round_trip(tmp_path: Path) -> None:
     from skydock.learning.tune_pd import SEARCH_SPACE, pd_config_from_file, tune_pd
 
-    cfg = with_overrides(SkydockConfig(), {"tuning.trials": 3, "tuning.episodes_per_trial": 8})
+    cfg = with_overrides(
+        SkydockConfig(), {"tuning.trials": 3, "tuning.episodes_per_trial": 8, "tuning.world": "terminal"}
+    )
     r = tune_pd(cfg, tmp_path)
+    assert r["world"] == "terminal"
     assert len(r["history"]) == 3
     assert r["history"][0]["params"] == {k: getattr(cfg.autonomy.pd, k) for k in SEARCH_SPACE}  # trial 0 = configured
     for k, (lo, hi, _) in SEARCH_SPACE.items():

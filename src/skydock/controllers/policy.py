@@ -97,7 +97,12 @@ class MLPPolicy:
         import io
 
         buf = io.BytesIO()
-        np.savez(buf, **arrays)  # type: ignore[arg-type]
+        # an .npz archive (what np.savez writes) with a fixed entry time, so the same policy gives the same bytes
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+            for key, arr in arrays.items():
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                with zf.open(info, "w") as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
         return write_bytes_atomic(path, buf.getvalue())
 
 
@@ -171,6 +176,18 @@ def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
     )
 
 
-def shipped_policy_path() -> Path:
-    """The trained policy shipped with the package (for demos and regression tests)."""
-    return Path(__file__).resolve().parent.parent / "data" / "policies" / "ppo_default.npz"
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "data" / "policies"
+# Shipped files (see data/policies/README.md): PPO at the paper's budget, the warm start alone
+# (0 PPO updates, the same training run), PPO at a longer budget, and the tuned PD gains.
+SHIPPED_POLICIES = {"ppo": "ppo_default.npz", "bc": "bc_default.npz", "ppo_long": "ppo_long.npz"}
+SHIPPED_PD_GAINS = "pd_default.toml"
+
+
+def shipped_policy_path(name: str = "ppo") -> Path:
+    """A trained policy shipped with the package: ``ppo`` (default), ``bc`` or ``ppo_long``."""
+    return SHIPPED_DIR / SHIPPED_POLICIES[name]
+
+
+def shipped_pd_gains_path() -> Path:
+    """The PD gains tuned with ``skydock tune-pd`` on built-in defaults, shipped beside the policies."""
+    return SHIPPED_DIR / SHIPPED_PD_GAINS

@@ -1,6 +1,6 @@
-"""Adapter from the batched terminal simulator to stable-baselines3's ``VecEnv``.
+"""Adapter from a batched world (terminal simulator or MuJoCo rigid world) to stable-baselines3's ``VecEnv``.
 
-An adapter, not a base class of the core: the simulator knows nothing of SB3. Infos
+An adapter, not a base class of the core: the worlds know nothing of SB3. Infos
 carry ``terminal_observation`` and ``TimeLimit.truncated`` so that PPO bootstraps the
 value at a time-limit cut-off, plus ``outcome`` and the per-episode statistics.
 """
@@ -16,13 +16,14 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from skydock.envs.spaces import action_space, observation_space
 from skydock.sim.outcomes import Outcome
-from skydock.sim.terminal import TerminalRecoverySim
 
 
 class SB3TerminalVecEnv(VecEnv):
-    """Wraps one :class:`TerminalRecoverySim` (auto-reset on) as ``num_envs`` SB3 environments."""
+    """Wraps one batched world with the :class:`~skydock.sim.terminal.TerminalRecoverySim` interface
+    (auto-reset on; the terminal simulator or :class:`~skydock.sim.rigid.world.RigidRecoveryWorld`)
+    as ``num_envs`` SB3 environments."""
 
-    def __init__(self, sim: TerminalRecoverySim) -> None:
+    def __init__(self, sim: Any) -> None:
         if not sim.auto_reset:
             raise ValueError("the SB3 adapter needs a simulator with auto_reset=True")
         self.sim = sim
@@ -98,3 +99,6 @@ class SB3TerminalVecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return list(indices)
+
+
+SB3WorldVecEnv = SB3TerminalVecEnv

@@ -51,8 +51,8 @@ def _value(policy: Any, obs: torch.Tensor) -> torch.Tensor:
     return policy.value_net(policy.mlp_extractor.forward_critic(features)).squeeze(-1)
 
 
-def warm_start(policy: Any, cfg: SkydockConfig, seed: int) -> dict[str, Any]:
-    """Warm-start ``policy`` (an SB3 ``ActorCriticPolicy``) in place; returns metrics."""
+def warm_start(policy: Any, cfg: SkydockConfig, seed: int, world: str = "terminal") -> dict[str, Any]:
+    """Warm-start ``policy`` (an SB3 ``ActorCriticPolicy``) in place on episodes of ``world``; returns metrics."""
     bc = cfg.training.bc
     teacher = TeacherController(cfg.autonomy)
     gen = torch.Generator().manual_seed(int(seed))
@@ -73,7 +73,14 @@ def warm_start(policy: Any, cfg: SkydockConfig, seed: int) -> dict[str, Any]:
         episodes = 0
         for k, difficulty in enumerate(BC_DIFFICULTIES):
             table, trace = run_episodes(
-                act, cfg, n_each, _round_seed(seed, r, k), SEED_SPACE_TRAIN, difficulty=difficulty, record=True
+                act,
+                cfg,
+                n_each,
+                _round_seed(seed, r, k),
+                SEED_SPACE_TRAIN,
+                difficulty=difficulty,
+                record=True,
+                world=world,
             )
             alive = trace["alive"]
             obs = trace["obs"][alive]

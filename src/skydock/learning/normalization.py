@@ -35,11 +35,11 @@ class FixedNormalizer(BaseFeaturesExtractor):
 
 
 def observation_statistics(
-    cfg: SkydockConfig, seed: int, seed_space: int, episodes: int = 256
+    cfg: SkydockConfig, seed: int, seed_space: int, episodes: int = 256, world: str = "terminal"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std (floored at 0.05) of the observation over teacher episodes at full difficulty."""
+    """Mean and std (floored at 0.05) of the observation over teacher episodes at full difficulty in ``world``."""
     teacher = TeacherController(cfg.autonomy)
-    _, trace = run_episodes(teacher.act, cfg, episodes, seed, seed_space, difficulty=1.0, record=True)
+    _, trace = run_episodes(teacher.act, cfg, episodes, seed, seed_space, difficulty=1.0, record=True, world=world)
     obs = trace["obs"][trace["alive"]].astype(np.float64)
     return obs.mean(axis=0).astype(np.float32), np.maximum(obs.std(axis=0), 0.05).astype(np.float32)
 

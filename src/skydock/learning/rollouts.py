@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 
 from skydock.config import SkydockConfig
-from skydock.sim.terminal import TerminalRecoverySim
+from skydock.sim.worlds import make_world
 
 
 def run_episodes(
@@ -18,16 +18,15 @@ def run_episodes(
     seed_space: int,
     difficulty: float = 1.0,
     record: bool = False,
+    world: str = "terminal",
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Run ``n_episodes`` episodes in one batch until all end.
+    """Run ``n_episodes`` episodes in one batch of ``world`` (``terminal`` or ``rigid``) until all end.
 
     Returns the per-episode table (``EPISODE_FIELDS``, in row order) and, if
     ``record``, the transitions of every row while it ran: ``obs`` (T, N, 12),
     ``reward`` (T, N), ``alive`` (T, N) bool.
     """
-    sim = TerminalRecoverySim(
-        n_episodes, cfg, seed=seed, seed_space=seed_space, difficulty=difficulty, auto_reset=False
-    )
+    sim = make_world(world, n_episodes, cfg, seed, seed_space, difficulty, auto_reset=False)
     obs = sim.reset()
     table: dict[str, np.ndarray] = {}
     trace: dict[str, list[np.ndarray]] = {"obs": [], "action": [], "reward": [], "alive": []}

@@ -1,11 +1,16 @@
 """``skydock train``: behaviour-cloning warm start, then PPO with the paper's settings.
 
-Writes into the run folder: ``config.toml`` (resolved), ``training.csv`` (one row per
-update: transitions, difficulty, mean step reward and each reward term, training
-episodes and success, SB3 losses, deterministic checkpoint success with its 95 %
-interval), TensorBoard events when ``tensorboard`` is installed, ``policy.npz`` (the
-selected checkpoint, framework-free), ``policy_final.npz``, ``policy_best.npz`` and
-``train_metrics.json`` with every seed used.
+Both stages run in ``training.world``: the MuJoCo rigid-body world by default, as in the
+paper, or the first-order terminal surrogate for fast experiments. Writes into the run
+folder: ``config.toml`` (resolved), ``training.csv`` (one row per update: transitions,
+difficulty, mean step reward and each reward term, training episodes and success, SB3
+losses, deterministic checkpoint success with its 95 % interval where evaluated),
+TensorBoard events, ``policy.npz`` (the selected checkpoint, framework-free),
+``policy_bc.npz`` (the warm start alone, 0 PPO updates), ``policy_final.npz``,
+``policy_best.npz`` and ``train_metrics.json`` with every seed used and the wall time.
+
+The provenance embedded in the policy files holds no wall-clock quantity, so retraining
+with the same seed and config gives files with the same digest.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from tqdm import tqdm
 from skydock import __version__
 from skydock.config import SkydockConfig, to_toml
 from skydock.controllers.policy import MLPPolicy
-from skydock.envs.sb3 import SB3TerminalVecEnv
+from skydock.envs.sb3 import SB3WorldVecEnv
 from skydock.evaluation.metrics import wilson_interval
 from skydock.learning.bc import warm_start
 from skydock.learning.curriculum import difficulty_at, full_difficulty_update
@@ -38,7 +43,8 @@ from skydock.learning.rollouts import run_episodes
 from skydock.rng import SEED_SPACE_CHECKPOINT, SEED_SPACE_TRAIN
 from skydock.runio import write_json_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
-from skydock.sim.terminal import REWARD_TERMS, TerminalRecoverySim
+from skydock.sim.recovery_loop import REWARD_TERMS
+from skydock.sim.worlds import make_world
 
 CSV_FIELDS = (
     "update",
@@ -74,11 +80,13 @@ class TrainResult:
     policies: dict[str, MLPPolicy] = field(default_factory=dict)
 
 
-def checkpoint_evaluation(policy: MLPPolicy, cfg: SkydockConfig, episodes: int, seed: int) -> dict[str, float]:
-    """Deterministic success on independent episodes (checkpoint seed space, full difficulty)."""
+def checkpoint_evaluation(
+    policy: MLPPolicy, cfg: SkydockConfig, episodes: int, seed: int, world: str = "terminal"
+) -> dict[str, float]:
+    """Deterministic success on independent episodes of ``world`` (checkpoint seed space, full difficulty)."""
     if episodes <= 0:
         return {"rate": float("nan"), "low": float("nan"), "high": float("nan"), "median_err": float("nan")}
-    table, _ = run_episodes(policy.act, cfg, episodes, seed, SEED_SPACE_CHECKPOINT, difficulty=1.0)
+    table, _ = run_episodes(policy.act, cfg, episodes, seed, SEED_SPACE_CHECKPOINT, difficulty=1.0, world=world)
     ok = table["outcome"] == Outcome.SUCCESS
     low, high = wilson_interval(int(ok.sum()), episodes)
     med = float(np.median(table["planar_error_m"][ok])) if ok.any() else float("nan")
@@ -121,11 +129,12 @@ class _Trainer:
         self.pending: dict[str, Any] = {}
         self.t0 = time.perf_counter()
         self.best: tuple[float, int, MLPPolicy] | None = None
+        self.bc_policy: MLPPolicy | None = None
         self.bar = tqdm(
             total=self.total_updates, desc="PPO updates", unit="update", disable=not progress, file=sys.stderr
         )
         self.tb: Any = None
-        self.venv: SB3TerminalVecEnv
+        self.venv: SB3WorldVecEnv
         self.ckpt_seed = int(np.random.SeedSequence([cfg.training.seed, 9001]).generate_state(1)[0])
         if out_dir is not None:
             try:
@@ -136,8 +145,11 @@ class _Trainer:
                 self.tb = None
 
     def record(self, update: int, model: PPO | None, policy: MLPPolicy) -> None:
-        ppo = self.cfg.training.ppo
-        ck = checkpoint_evaluation(policy, self.cfg, self.cfg.training.checkpoint_episodes, self.ckpt_seed)
+        tc = self.cfg.training
+        ppo = tc.ppo
+        due = update == 0 or update >= self.total_updates or update % tc.checkpoint_every == 0
+        episodes = tc.checkpoint_episodes if due else 0
+        ck = checkpoint_evaluation(policy, self.cfg, episodes, self.ckpt_seed, tc.world)
         finished = self.venv.drain_finished() if update > 0 else []
         succ = [e["outcome"] == Outcome.SUCCESS for e in finished]
         logs = model.logger.name_to_value if model is not None else {}
@@ -165,7 +177,10 @@ class _Trainer:
         else:
             row["difficulty"] = difficulty_at(0, self.total_updates, self.cfg.curriculum)
         self.rows.append(row)
-        if self.best is None or not (ck["rate"] < self.best[0]):  # ties go to the later checkpoint
+        if update == 0:
+            self.bc_policy = policy
+        evaluated = np.isfinite(ck["rate"])
+        if evaluated and (self.best is None or not (ck["rate"] < self.best[0])):  # ties go to the later checkpoint
             self.best = (ck["rate"], update, policy)
         if self.tb is not None:
             for k, v in row.items():
@@ -175,7 +190,8 @@ class _Trainer:
             write_text_atomic(self.out_dir / "training.csv", _csv_text(self.rows))
         if update > 0:
             self.bar.update(1)
-            self.bar.set_postfix(ckpt=f"{ck['rate']:.3f}", reward=f"{row['mean_step_reward']:.3f}")
+            if evaluated:
+                self.bar.set_postfix(ckpt=f"{ck['rate']:.3f}", reward=f"{row['mean_step_reward']:.3f}")
 
     def finish_update(self, update: int, model: PPO) -> None:
         self.record(update, model, export_actor(model.policy))
@@ -213,12 +229,12 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
         write_text_atomic(out_dir / "config.toml", to_toml(cfg))
     trainer = _Trainer(cfg, out_dir, progress)
     d0 = difficulty_at(0, ppo.updates, cfg.curriculum)
-    sim = TerminalRecoverySim(ppo.n_envs, cfg, seed=tc.seed, seed_space=SEED_SPACE_TRAIN, difficulty=d0)
-    venv = SB3TerminalVecEnv(sim)
+    sim = make_world(tc.world, ppo.n_envs, cfg, tc.seed, SEED_SPACE_TRAIN, d0, auto_reset=True)
+    venv = SB3WorldVecEnv(sim)
     trainer.venv = venv
     venv.seed(tc.seed)
     norm_seed = int(np.random.SeedSequence([tc.seed, 9002]).generate_state(1)[0])
-    obs_mean, obs_std = observation_statistics(cfg, norm_seed, SEED_SPACE_TRAIN)
+    obs_mean, obs_std = observation_statistics(cfg, norm_seed, SEED_SPACE_TRAIN, world=tc.world)
     model = PPO(
         "MlpPolicy",
         venv,
@@ -243,7 +259,7 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
         device="cpu",
         verbose=0,
     )
-    bc_metrics = warm_start(model.policy, cfg, tc.seed)
+    bc_metrics = warm_start(model.policy, cfg, tc.seed, world=tc.world)
     trainer.record(0, None, export_actor(model.policy))
     if ppo.updates > 0:
         cb = _UpdateLogger(trainer)
@@ -255,10 +271,11 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
     venv.close()
 
     final = export_actor(model.policy)
-    assert trainer.best is not None
+    assert trainer.best is not None and trainer.bc_policy is not None
     best_rate, best_update, best = trainer.best
+    bc_only = trainer.bc_policy
     chosen, chosen_update = (best, best_update) if tc.select == "best" else (final, ppo.updates)
-    metrics = {
+    provenance = {
         "skydock_version": __version__,
         "command": command,
         "seeds": {
@@ -268,6 +285,7 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
             "checkpoint_seed_space": SEED_SPACE_CHECKPOINT,
         },
         "config_digest": config_digest(cfg),
+        "world": tc.world,
         "ppo_transitions": ppo.updates * ppo.n_envs * ppo.n_steps,
         "ppo_updates": ppo.updates,
         "full_difficulty_update": full_difficulty_update(ppo.updates, cfg.curriculum),
@@ -278,14 +296,15 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
         "best_checkpoint_success_rate": best_rate,
         "final_checkpoint_success_rate": trainer.rows[-1]["checkpoint_success_rate"],
         "train_episodes": int(sum(r["train_episodes"] for r in trainer.rows)),
-        "wall_time_s": time.perf_counter() - trainer.t0,
     }
-    meta = {"provenance": metrics}
-    for p in (chosen, final, best):
-        p.meta.update(meta)
+    # the policy files carry the provenance without wall-clock figures (digest independent of the machine)
+    for p, stage in ((chosen, tc.select), (final, "final"), (best, "best"), (bc_only, "bc")):
+        p.meta.update({"provenance": {**provenance, "stage": stage}})
+    metrics = {**provenance, "wall_time_s": time.perf_counter() - trainer.t0}
     if out_dir is not None:
         chosen.save(out_dir / "policy.npz")
         final.save(out_dir / "policy_final.npz")
         best.save(out_dir / "policy_best.npz")
+        bc_only.save(out_dir / "policy_bc.npz")
         write_json_atomic(out_dir / "train_metrics.json", metrics)
-    return TrainResult(chosen, trainer.rows, metrics, out_dir, {"final": final, "best": best})
+    return TrainResult(chosen, trainer.rows, metrics, out_dir, {"final": final, "best": best, "bc": bc_only})

@@ -1,8 +1,9 @@
 """Honest tuning of the PD baseline's gains (``skydock tune-pd``).
 
-Optuna's TPE sampler searches the five PD gains on *tuning* seeds only (their own seed
+Optuna's TPE sampler searches the six PD gains on *tuning* seeds only (their own seed
 space, disjoint from training and from the held-out evaluation), at full difficulty,
-with the same safety gate and sensors as the learned policy. Every trial is scored on
+in the same world (``tuning.world``, MuJoCo by default, as the policy's training) and with
+the same safety gate, sensors, time limit and randomisation as the learned policy. Every trial is scored on
 the same episodes (common random numbers), by success rate, ties broken by the median
 planar error. The budget is ``trials x episodes_per_trial`` episodes, about the number
 of episodes the PPO run sees. The search history and the chosen gains are written to
@@ -30,18 +31,22 @@ from skydock.sim.outcomes import Outcome
 # sensible PD law for this plant, from sluggish to aggressive.
 SEARCH_SPACE: dict[str, tuple[float, float, bool]] = {
     "kp_xy_1_s": (0.2, 8.0, True),  # (low, high, log scale)
-    "kd_xy": (0.0, 1.5, False),
+    "kd_xy": (0.0, 4.0, False),  # damping must reach k_p x latency (0.4 s) without latency compensation
     "kp_z_1_s": (0.1, 4.0, True),
-    "vz_max_m_s": (0.1, 1.0, False),
+    "vz_max_m_s": (0.1, 0.35, False),  # at most the capture envelope's 0.35 m/s touchdown speed
     "vz_min_m_s": (0.0, 0.4, False),
     "descend_radius_m": (0.03, 0.5, True),
 }
 
 
-def score_pd(cfg: SkydockConfig, gains: PDConfig, episodes: int, seed: int) -> dict[str, float]:
-    """Success rate and median planar error of the PD law with ``gains`` on tuning episodes."""
+def score_pd(
+    cfg: SkydockConfig, gains: PDConfig, episodes: int, seed: int, world: str = "terminal"
+) -> dict[str, float]:
+    """Success rate and median planar error of the PD law with ``gains`` on tuning episodes of ``world``."""
     c = dataclasses.replace(cfg, autonomy=dataclasses.replace(cfg.autonomy, pd=gains))
-    table, _ = run_episodes(PDController(c.autonomy).act, c, episodes, seed, SEED_SPACE_TUNE, difficulty=1.0)
+    table, _ = run_episodes(
+        PDController(c.autonomy).act, c, episodes, seed, SEED_SPACE_TUNE, difficulty=1.0, world=world
+    )
     ok = table["outcome"] == Outcome.SUCCESS
     return {
         "success_rate": float(ok.mean()),
@@ -62,7 +67,7 @@ def tune_pd(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = Fa
 
     def objective(trial: optuna.Trial) -> float:
         values = {k: trial.suggest_float(k, lo, hi, log=log) for k, (lo, hi, log) in SEARCH_SPACE.items()}
-        s = score_pd(cfg, dataclasses.replace(cfg.autonomy.pd, **values), tc.episodes_per_trial, episode_seed)
+        s = score_pd(cfg, dataclasses.replace(cfg.autonomy.pd, **values), tc.episodes_per_trial, episode_seed, tc.world)
         trial.set_user_attr("median_planar_error_m", s["median_planar_error_m"])
         trial.set_user_attr("success_rate", s["success_rate"])
         err = s["median_planar_error_m"] if np.isfinite(s["median_planar_error_m"]) else 1.0
@@ -89,6 +94,7 @@ def tune_pd(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = Fa
         "episodes_per_trial": tc.episodes_per_trial,
         "episodes_total": tc.trials * tc.episodes_per_trial,
         "difficulty": 1.0,
+        "world": tc.world,
         "seeds": {"sampler": tc.seed, "episodes": episode_seed, "seed_space": SEED_SPACE_TUNE},
         "search_space": {k: {"low": lo, "high": hi, "log": log} for k, (lo, hi, log) in SEARCH_SPACE.items()},
         "wall_time_s": time.perf_counter() - t0,
