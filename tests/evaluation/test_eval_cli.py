@@ -34,6 +34,7 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
     policy = random_policy().save(tmp_path / "policy.npz")
     out = tmp_path / "run"
     argv = ["evaluate", "--policy", str(policy), "--episodes", "12", "--batch", "8", "--seed", "3", "--out", str(out)]
+    argv += ["--controllers", "ppo,pd,teacher", "--world", "terminal"]
     rc, stdout, _ = run(capsys, *argv, "--set", "episode.time_limit_s=8")
     assert rc == 0
     for f in FILES:
@@ -44,8 +45,11 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
     assert m["batch_sizes"] == [8, 4] and len(m["batch_seeds"]) == 2
     assert m["difficulty"] == 1.0 and m["time_limit_s"] == 8.0
     assert m["policy"]["path"] == str(policy) and len(m["policy"]["sha256"]) == 64
+    assert m["world"] == "terminal"
+    assert m["pd_gains"]["source"].startswith(("shipped tuned gains", "config gains"))
     for c in m["controllers"].values():
         assert c["episodes"] == 12
+        assert c["unsafe_contacts"] == c["outcomes"]["crash"]
         assert set(c["outcomes"]) == {o.label for o in Outcome}
         assert sum(c["outcomes"].values()) == 12
         assert sum(c["failure_classes"].values()) == c["failures"]
@@ -65,9 +69,25 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "--force" in err
     rc, _, _ = run(capsys, *argv, "--controllers", "pd", "--policy", str(policy), "--force")
     assert rc == 2  # --policy without ppo
-    rc, _, _ = run(capsys, "evaluate", "--controllers", "pd", "--episodes", "4", "--out", str(out), "--force")
+    rc, _, _ = run(
+        capsys,
+        "evaluate",
+        "--controllers",
+        "pd",
+        "--episodes",
+        "4",
+        "--world",
+        "terminal",
+        "--out",
+        str(out),
+        "--force",
+    )
     assert rc == 0
     assert list(json.loads((out / "metrics.json").read_text())["controllers"]) == ["pd"]
+    rc, _, err = run(
+        capsys, "evaluate", "--controllers", "teacher", "--pd-gains", "x.toml", "--out", str(out), "--force"
+    )
+    assert rc == 2 and "--pd-gains" in err  # PD gains without the pd controller
 
 
 @pytest.mark.parametrize(

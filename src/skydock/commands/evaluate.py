@@ -184,8 +184,14 @@ def run_evaluation(
     world: str = "terminal",
     extra_sections: Mapping[str, str] | Sequence[tuple[str, str]] | None = None,
     figures: bool = True,
+    policy_paths: Mapping[str, str | Path] | None = None,
+    pd_gains_source: str | None = None,
 ) -> dict[str, Any]:
-    """Evaluate in the held-out seed space and write the run folder; returns the metrics dict."""
+    """Evaluate in the held-out seed space and write the run folder; returns the metrics dict.
+
+    ``policy_paths``: the file of each learned controller by name (recorded with its digest);
+    ``policy_path`` is the ``ppo`` one. ``pd_gains_source`` says where the PD's gains came from.
+    """
     if world not in WORLDS:
         raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
     if episodes < 1:
@@ -215,6 +221,14 @@ def run_evaluation(
         p = Path(policy_path)
         policy = {"path": str(p), "sha256": _sha256(p)}
     metrics = build_metrics(tables, labels, cfg, fc, world=world, policy=policy)
+    paths = dict(policy_paths or {})
+    if policy_path is not None:
+        paths.setdefault("ppo", policy_path)
+    metrics["policies"] = {n: {"path": str(Path(f)), "sha256": _sha256(Path(f))} for n, f in paths.items()}
+    if "pd" in tables:
+        from dataclasses import asdict
+
+        metrics["pd_gains"] = {"source": pd_gains_source or "config", "gains": asdict(cfg.autonomy.pd)}
     write_text_atomic(out / "episodes.csv", episodes_csv(tables, labels))
     if figures:
         plot_heldout_comparison(metrics, tables, out / FIG_HELDOUT)
@@ -227,22 +241,55 @@ def run_evaluation(
     return metrics
 
 
+def resolve_pd_gains(cfg: SkydockConfig, pd_gains: str | None) -> tuple[SkydockConfig, str]:
+    """The config with the PD gains to evaluate, and where they came from.
+
+    ``pd_gains`` (a ``pd_gains.toml`` / ``pd_tuning.json`` file) wins; else gains the user set in the
+    config are kept ("config gains"); else, where the config holds the built-in untuned defaults, the
+    shipped tuned gains are used.
+    """
+    from skydock.config import PDConfig
+    from skydock.controllers.policy import shipped_pd_gains_path
+    from skydock.learning.tune_pd import pd_config_from_file
+
+    if pd_gains is not None:
+        return pd_config_from_file(Path(pd_gains), cfg), f"tuned gains from {pd_gains}"
+    if cfg.autonomy.pd != PDConfig():
+        return cfg, "config gains (set by the user)"
+    shipped = shipped_pd_gains_path()
+    if shipped.is_file():
+        return pd_config_from_file(shipped, cfg), f"shipped tuned gains ({shipped.name})"
+    return cfg, "config gains (built-in defaults, untuned)"
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    from skydock.controllers.policy import shipped_policy_path
+    from skydock.controllers.registry import POLICY_CONTROLLERS
+
     names = parse_controller_names(args.controllers)
-    if args.policy is not None and "ppo" not in names:
-        raise SkydockError("--policy is only used by the ppo controller, which is not in --controllers")
+    files = {"ppo": args.policy, "bc": args.bc_policy, "ppo_long": args.long_policy}
+    for name, path in files.items():
+        if path is not None and name not in names:
+            flag = {"ppo": "--policy", "bc": "--bc-policy", "ppo_long": "--long-policy"}[name]
+            raise SkydockError(f"{flag} is only used by the {name} controller, which is not in --controllers")
     cfg = load_config(args.config, args.overrides)
+    pd_source = None
+    if "pd" in names:
+        cfg, pd_source = resolve_pd_gains(cfg, args.pd_gains)
+    elif args.pd_gains is not None:
+        raise SkydockError("--pd-gains is only used by the pd controller, which is not in --controllers")
     episodes = cfg.evaluation.episodes if args.episodes is None else args.episodes
     seed = cfg.evaluation.seed if args.seed is None else args.seed
     difficulty = cfg.evaluation.difficulty if args.difficulty is None else args.difficulty
+    world = cfg.evaluation.world if args.world is None else args.world
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
-    controllers = [make_controller(n, cfg, args.policy) for n in names]
-    policy_path = None
-    if "ppo" in names:
-        from skydock.controllers.policy import shipped_policy_path
-
-        policy_path = Path(args.policy) if args.policy is not None else shipped_policy_path()
+    controllers = [make_controller(n, cfg, files.get(n)) for n in names]
+    policy_paths = {
+        n: Path(files[n]) if files.get(n) is not None else shipped_policy_path(n)
+        for n in names
+        if n in POLICY_CONTROLLERS
+    }
     metrics = run_evaluation(
         cfg,
         controllers,
@@ -253,16 +300,21 @@ def _evaluate(args: argparse.Namespace) -> int:
         batch=args.batch,
         trace_episodes=args.traces,
         force=args.force,
-        policy_path=policy_path,
-        world=args.world,
+        policy_path=policy_paths.get("ppo"),
+        world=world,
+        policy_paths=policy_paths,
+        pd_gains_source=pd_source,
     )
     for name, m in metrics["controllers"].items():
         lo, hi = m["success_ci95"]
         med = m["median_planar_error_m"]
         print(
             f"{name:8s} success {100 * m['success_rate']:6.2f} % [{100 * lo:.2f}, {100 * hi:.2f}]  "
-            f"median r_xy {'n/a' if med is None else f'{100 * med:.2f} cm'}  failures {m['failures']}"
+            f"median r_xy {'n/a' if med is None else f'{100 * med:.2f} cm'}  failures {m['failures']}  "
+            f"unsafe contacts {m['unsafe_contacts']}"
         )
+    if pd_source is not None:
+        print(f"pd gains: {pd_source}")
     for t in metrics["paper_targets"]:
         print(f"paper target {t['key']}: {t['verdict']}")
     print(f"wrote {args.out} ({metrics['wall_s']:.1f} s)", file=sys.stderr)
@@ -276,6 +328,16 @@ def register(sub: Any) -> None:
     )
     add_config_arguments(p)
     p.add_argument("--policy", metavar="FILE", help="policy file for the ppo controller (default: the shipped policy)")
+    p.add_argument("--bc-policy", metavar="FILE", help="policy file for the bc controller (default: the shipped one)")
+    p.add_argument(
+        "--long-policy", metavar="FILE", help="policy file for the ppo_long controller (default: the shipped one)"
+    )
+    p.add_argument(
+        "--pd-gains",
+        metavar="FILE",
+        help="PD gains (pd_gains.toml or pd_tuning.json from skydock tune-pd); default: the shipped tuned gains "
+        "unless the config sets autonomy.pd",
+    )
     p.add_argument(
         "--controllers",
         default=",".join(CONTROLLER_NAMES),
@@ -301,8 +363,9 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--world",
         choices=WORLDS,
-        default="terminal",
-        help="simulation world: the batched terminal simulator or the MuJoCo rigid-body transfer model",
+        default=None,
+        help="simulation world: the MuJoCo rigid-body model (rigid) or the first-order terminal surrogate "
+        "(default: evaluation.world, rigid)",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")

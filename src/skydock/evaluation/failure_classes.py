@@ -1,34 +1,50 @@
 """Automatic failure classes of held-out episodes, from their log signatures.
 
 The paper ("Failure case analysis") names three failure classes of the held-out
-terminal episodes. Every failed episode is labelled here from the per-episode log
-statistics of the simulator (:data:`skydock.sim.terminal.EPISODE_FIELDS`):
+terminal episodes; skydock adds named classes for the failures those three do not
+describe. Every failed episode is labelled from the per-episode log statistics of the
+recovery loop (:data:`skydock.sim.recovery_loop.EPISODE_FIELDS`):
 
+``hard_touchdown``
+    a touchdown on the deck (outcome ``crash``) faster than ``touchdown_vz_m_s`` (the capture
+    envelope's 0.35 m/s): an unsafe contact.
+``offset_touchdown``
+    a touchdown on the deck outside the envelope laterally (r_xy above ``touchdown_r_m`` or
+    v_xy above ``touchdown_vxy_m_s``): an unsafe contact.
 Class 1, late marker acquisition (``class1_late_marker``)
-    signatures ``sv0_inside``: the marker was invisible (s_V = 0) for longer than
-    ``sv0_run_s`` after the child entered r_xy < 0.5 m; ``tau_inside``: the marker
-    staleness tau_V passed tau_max inside that region; ``fast_over_deck_late``: the
-    child crossed the deck faster than ``vxy_over_deck_m_s`` *and* the episode had a
-    late-acquisition context (initial radius above ``initial_radius_m``, or the marker
-    first seen after ``first_marker_late_s`` or never). High lateral speed over the
-    deck alone, without that context, is not a marker failure and is not class 1.
+    only when the marker really came late: ``marker_late``: the marker was first delivered
+    later than ``first_marker_late_s`` after the start, or never; ``sv0_inside``: after the
+    child entered r_xy < 0.5 m it waited longer than ``sv0_run_s`` with s_V = 0 for its *first*
+    marker observation (the paper's "s_V = 0 for > 0.4 s after entering the r_xy < 0.50 m
+    region"); ``fast_over_deck_late``: the child crossed the deck faster than
+    ``vxy_over_deck_m_s`` with a late-acquisition context (initial radius above
+    ``initial_radius_m``, or a late first marker).
+``vision_lost_over_deck``
+    the marker, once acquired, went stale again (tau_V past tau_max) inside r_xy < 0.5 m:
+    signature ``tau_inside`` (dropouts, the child leaving the camera cone over the deck).
 Class 2, deck-tilt exceedance (``class2_deck_tilt``)
-    signature ``tilt_gate``: the carrier tilt exceeded ``tilt_deg`` during the episode
-    *and* the gate's tilt condition failed for more than ``tilt_fail_s``.
+    signature ``tilt_gate``: the carrier tilt exceeded ``tilt_deg`` during the episode *and*
+    the gate's tilt condition failed for more than ``tilt_fail_s``.
 Class 3, RTK relative-state bias (``class3_rtk_bias``)
-    signatures ``boundary_hold``: the child held near the gate radius with a fresh
-    marker and v_xy ~ 0 for longer than ``boundary_hold_s``; ``estimate_error``: the
-    planar estimate error exceeded ``estimate_error_m`` at some time.
+    signatures ``boundary_hold``: the child held near the gate radius with a fresh marker and
+    v_xy ~ 0 for longer than ``boundary_hold_s``; ``estimate_error``: the sustained planar
+    estimate error exceeded ``estimate_error_m`` at some time.
+``left_region``
+    the child left the recovery region (outcome ``left_deck``) with none of the above.
+``time_out``
+    the time limit ended a gated approach with none of the above signatures: the gate kept
+    pausing (or the controller was too slow) until the episode ran out.
 ``other``
-    a failed episode none of these signatures describes.
+    a failed episode none of these describes (numerical faults).
 
-Precedence when several classes match (``precedence``, default ``"2,1,3"``):
-class 2 first, because the deck tilt is exogenous (sampled with the episode, not
-produced by the controller) and blocks the gate whatever the estimate; class 1 before
-class 3, because a stale marker itself produces a large estimate error, so the class-3
-``estimate_error`` signature is often a consequence of class 1. Every class that
-matched is kept (``FailureLabels.matched``), and the signatures of the winning class are
-recorded per episode (``FailureLabels.signature``), so a reader can re-slice.
+Precedence when several classes match: the two touchdown classes first (an unsafe contact
+is what happened, whatever led to it); then classes 1, 2, 3 in the order ``precedence``
+(default ``"2,1,3"``: class 2 first, because the deck tilt is exogenous and blocks the gate
+whatever the estimate; class 1 before class 3, because a stale marker itself produces a
+large estimate error), with ``vision_lost_over_deck`` right after class 1; then
+``left_region``, ``time_out``, ``other``. Every class that matched is kept
+(``FailureLabels.matched``), and the signatures of the winning class are recorded per
+episode (``FailureLabels.signature``), so a reader can re-slice.
 
 Successful episodes get the empty label ``""``.
 """
@@ -46,28 +62,42 @@ import numpy as np
 from skydock.config_base import SEC_FAIL, param, validate_section
 from skydock.sim.outcomes import Outcome
 
+HARD = "hard_touchdown"
+OFFSET = "offset_touchdown"
 CLASS1 = "class1_late_marker"
+VISION_LOST = "vision_lost_over_deck"
 CLASS2 = "class2_deck_tilt"
 CLASS3 = "class3_rtk_bias"
+LEFT = "left_region"
+TIME_OUT = "time_out"
 OTHER = "other"
-FAILURE_CLASSES: tuple[str, ...] = (CLASS1, CLASS2, CLASS3, OTHER)
+FAILURE_CLASSES: tuple[str, ...] = (CLASS1, CLASS2, CLASS3, VISION_LOST, HARD, OFFSET, LEFT, TIME_OUT, OTHER)
+UNSAFE_CLASSES: tuple[str, ...] = (HARD, OFFSET)
 CLASS_TITLES: dict[str, str] = {
     CLASS1: "Class 1: late marker acquisition",
     CLASS2: "Class 2: deck-tilt exceedance",
     CLASS3: "Class 3: RTK relative-state bias",
+    VISION_LOST: "vision lost over the deck",
+    HARD: "hard touchdown (unsafe)",
+    OFFSET: "touchdown outside the envelope (unsafe)",
+    LEFT: "left the recovery region",
+    TIME_OUT: "gate time-out",
     OTHER: "other",
 }
 
 # Signatures per class, in reporting order.
 CLASS_SIGNATURES: dict[str, tuple[str, ...]] = {
-    CLASS1: ("sv0_inside", "tau_inside", "fast_over_deck_late"),
+    HARD: ("hard_touchdown",),
+    OFFSET: ("offset_touchdown",),
+    CLASS1: ("marker_late", "sv0_inside", "fast_over_deck_late"),
+    VISION_LOST: ("tau_inside",),
     CLASS2: ("tilt_gate",),
     CLASS3: ("boundary_hold", "estimate_error"),
+    LEFT: ("left_region",),
+    TIME_OUT: ("time_out",),
 }
-# Context flags (recorded, not classes by themselves). ``hard_touchdown`` / ``offset_touchdown``
-# say how a crash happened (vertical speed or planar offset outside the capture envelope);
-# they need ``final_vertical_speed_m_s`` / ``planar_error_m`` and are False without them.
-CONTEXT_FLAGS: tuple[str, ...] = ("far_start", "late_marker", "fast_over_deck", "hard_touchdown", "offset_touchdown")
+# Context flags (recorded, not classes by themselves).
+CONTEXT_FLAGS: tuple[str, ...] = ("far_start", "fast_over_deck")
 SIGNATURES: tuple[str, ...] = tuple(s for sigs in CLASS_SIGNATURES.values() for s in sigs)
 
 _PRECEDENCES: tuple[str, ...] = tuple(",".join(p) for p in itertools.permutations("123"))
@@ -109,7 +139,7 @@ class FailureClassConfig:
         lo=0.0,
         hi=600.0,
         paper=SEC_FAIL,
-        doc="Class 1: longest s_V = 0 run after entering r_xy < 0.5 m above this.",
+        doc="Class 1: the wait for the first marker observation after entering r_xy < 0.5 m above this.",
     )
     vxy_over_deck_m_s: float = param(
         0.45,
@@ -155,7 +185,7 @@ class FailureClassConfig:
         unit="m/s",
         lo=0.0,
         hi=20.0,
-        doc="Context flag hard_touchdown: a crash with |v_z| at contact above this (the capture envelope's "
+        doc="hard_touchdown: a crash with |v_z| at contact at or above this (the capture envelope's "
         "success.vertical_speed_max_m_s).",
     )
     touchdown_r_m: float = param(
@@ -163,7 +193,14 @@ class FailureClassConfig:
         unit="m",
         lo=0.0,
         hi=10.0,
-        doc="Context flag offset_touchdown: a crash with r_xy at contact above this (success.planar_radius_max_m).",
+        doc="offset_touchdown: a crash with r_xy at contact at or above this (success.planar_radius_max_m).",
+    )
+    touchdown_vxy_m_s: float = param(
+        0.28,
+        unit="m/s",
+        lo=0.0,
+        hi=20.0,
+        doc="offset_touchdown: a crash with v_xy at contact at or above this (success.planar_speed_max_m_s).",
     )
     precedence: str = param(
         "2,1,3",
@@ -177,7 +214,13 @@ class FailureClassConfig:
         validate_section(self, "evaluation.failure_classes.")
 
     def class_order(self) -> tuple[str, ...]:
-        return tuple(_CLASS_BY_DIGIT[d] for d in self.precedence.split(","))
+        """Every class in the order in which it wins (see the module docstring)."""
+        paper: list[str] = []
+        for d in self.precedence.split(","):
+            paper.append(_CLASS_BY_DIGIT[d])
+            if d == "1":
+                paper.append(VISION_LOST)
+        return (HARD, OFFSET, *paper, LEFT, TIME_OUT)
 
     def as_dict(self) -> dict[str, float | str]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -189,7 +232,7 @@ class FailureLabels:
 
     failure_class: np.ndarray  # str: "" for successes, else one of FAILURE_CLASSES
     signature: np.ndarray  # str: "+"-joined signatures of the winning class ("" / "none")
-    matched: dict[str, np.ndarray]  # bool per class (CLASS1..CLASS3): that class's signature matched
+    matched: dict[str, np.ndarray]  # bool per class (but OTHER): that class's signature matched
     flags: dict[str, np.ndarray]  # bool per signature and context flag, over all episodes
 
     def counts(self) -> dict[str, int]:
@@ -240,25 +283,32 @@ def signature_flags(table: Mapping[str, np.ndarray], cfg: FailureClassConfig) ->
         return np.asarray(table[name], dtype=float)
 
     n = np.asarray(table["outcome"]).shape[0]
-    crash = np.asarray(table["outcome"]).astype(np.int64) == int(Outcome.CRASH)
+    outcome = np.asarray(table["outcome"]).astype(np.int64)
+    crash = outcome == int(Outcome.CRASH)
     vz = col("final_vertical_speed_m_s") if "final_vertical_speed_m_s" in table else np.zeros(n)
+    vxy_end = col("final_planar_speed_m_s") if "final_planar_speed_m_s" in table else np.zeros(n)
     r_end = col("planar_error_m") if "planar_error_m" in table else np.zeros(n)
     first = col("first_marker_s")
+    wait = col("marker_wait_inside_s") if "marker_wait_inside_s" in table else col("sv0_run_inside_max_s")
     far_start = col("initial_radius_m") > cfg.initial_radius_m
-    late_marker = np.isnan(first) | (first > cfg.first_marker_late_s)
+    marker_late = np.isnan(first) | (first > cfg.first_marker_late_s)
+    sv0_inside = wait > cfg.sv0_run_s
     fast = col("max_vxy_over_deck_m_s") > cfg.vxy_over_deck_m_s
+    hard = crash & (np.abs(vz) >= cfg.touchdown_vz_m_s)
     return {
-        "sv0_inside": col("sv0_run_inside_max_s") > cfg.sv0_run_s,
+        "hard_touchdown": hard,
+        "offset_touchdown": crash & ~hard & ((r_end >= cfg.touchdown_r_m) | (vxy_end >= cfg.touchdown_vxy_m_s)),
+        "marker_late": marker_late,
+        "sv0_inside": sv0_inside,
+        "fast_over_deck_late": fast & (far_start | marker_late | sv0_inside),
         "tau_inside": col("tau_exceeded_inside") > 0.5,
-        "fast_over_deck_late": fast & (far_start | late_marker),
         "tilt_gate": (col("tilt_max_deg") > cfg.tilt_deg) & (col("tilt_fail_s") > cfg.tilt_fail_s),
         "boundary_hold": col("boundary_hold_max_s") > cfg.boundary_hold_s,
         "estimate_error": col("estimate_error_max_m") > cfg.estimate_error_m,
+        "left_region": outcome == int(Outcome.LEFT_DECK),
+        "time_out": outcome == int(Outcome.GATE_TIMEOUT),
         "far_start": far_start,
-        "late_marker": late_marker,
         "fast_over_deck": fast,
-        "hard_touchdown": crash & (np.abs(vz) > cfg.touchdown_vz_m_s),
-        "offset_touchdown": crash & (r_end > cfg.touchdown_r_m),
     }
 
 

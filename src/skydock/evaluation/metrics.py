@@ -87,8 +87,16 @@ def controller_metrics(table: Mapping[str, np.ndarray]) -> dict[str, Any]:
         "gate_pauses_mean": float(pauses.mean()) if n else None,
         "gate_pauses_total": int(pauses.sum()),
         "outcomes": outcome_counts(outcome),
+        "unsafe_contacts": _unsafe_contacts(table, outcome),
         **_contact_outcomes(table),
     }
+
+
+def _unsafe_contacts(table: Mapping[str, np.ndarray], outcome: np.ndarray) -> int:
+    """Episodes with an unsafe contact (the ``unsafe_contact`` column, else the crashes)."""
+    if "unsafe_contact" in table:
+        return int(np.count_nonzero(np.nan_to_num(np.asarray(table["unsafe_contact"], dtype=float)) > 0.5))
+    return int(np.count_nonzero(outcome == int(Outcome.CRASH)))
 
 
 CONTACT_FIELDS = {"hard_contact": "contact_hard", "tip_over": "contact_tip_over", "bounce_off": "contact_bounce"}

@@ -84,6 +84,14 @@ PAPER_TARGETS: tuple[PaperTarget, ...] = (
         "ppo_beats_pd", "PPO succeeds more often than PD on the same episodes", "ppo", "success_rate", None, "",
         "paired_better", versus="pd",
     ),
+    PaperTarget(
+        "ppo_beats_bc", "PPO beats its own warm start (BC only, 0 PPO updates) on the same episodes", "ppo",
+        "success_rate", None, "", "paired_better", versus="bc",
+    ),
+    PaperTarget(
+        "no_unsafe_contact", "The safety gate prevents every unsafe contact (all controllers)", "*",
+        "unsafe_contacts", 0.0, "", "all_at_most",
+    ),
 )  # fmt: skip
 
 
@@ -119,6 +127,17 @@ def check_paper_targets(
     out: list[dict[str, Any]] = []
     for t in targets:
         row: dict[str, Any] = asdict(t)
+        if t.rule == "all_at_most":  # every controller's value at most the target
+            vals = {n: c.get(t.metric) for n, c in ctrl.items() if c.get(t.metric) is not None}
+            if not vals or t.value is None:
+                row.update(ours=None, met=None, verdict="not evaluated (no value)")
+            else:
+                worst = max(vals.values())
+                met = worst <= t.value
+                detail = ", ".join(f"{n} {v}" for n, v in vals.items())
+                row.update(ours=worst, met=met, verdict=f"{'met' if met else 'not met'}: {detail}")
+            out.append(row)
+            continue
         m = ctrl.get(t.controller)
         if m is None or (t.versus and t.versus not in ctrl):
             missing = t.controller if m is None else t.versus
@@ -416,6 +435,7 @@ def _results_section(metrics: Mapping[str, Any]) -> str:
                 _cm(m["median_planar_error_m"]),
                 _cm(m["p90_planar_error_m"]),
                 _s(m["median_time_to_dock_s"]),
+                m.get("unsafe_contacts", "n/a"),
                 f"{m['gate_pauses_mean']:.2f} / {m['gate_pauses_total']}"
                 if m["gate_pauses_mean"] is not None
                 else "n/a",
@@ -430,6 +450,7 @@ def _results_section(metrics: Mapping[str, Any]) -> str:
         "median r_xy (cm)",
         "p90 r_xy (cm)",
         "median time to dock (s)",
+        "unsafe contacts (n)",
         "gate pauses mean / total",
         *[f"{k} (n)" for k in outcome_names],
     ]
@@ -437,7 +458,9 @@ def _results_section(metrics: Mapping[str, Any]) -> str:
         "## Held-out results\n\n"
         + _table(header, rows)
         + "\n\nPlanar errors are the true r_xy at the end of the *successful* episodes (as in the paper); "
-        "time to dock over successful episodes.\n"
+        "time to dock over successful episodes. An unsafe contact is a touchdown on the deck outside the capture "
+        "envelope (|v_z| >= 0.35 m/s, r_xy >= 0.16 m or v_xy >= 0.28 m/s: outcome `crash`) or, in the rigid "
+        "world, a hard first foot contact or a tip-over. `gate_timeout`: the time limit ended the episode.\n"
     )
 
 
@@ -490,8 +513,9 @@ def _failure_section(metrics: Mapping[str, Any]) -> str:
     if thr:
         text += (
             "\n\nEvery failed episode is labelled from its log signature (see "
-            "`skydock.evaluation.failure_classes`); precedence when several classes match: "
-            f"{' > '.join('class ' + d for d in str(thr.get('precedence', '2,1,3')).split(','))}. "
+            "`skydock.evaluation.failure_classes`); precedence when several classes match: the unsafe touchdowns, "
+            f"then {' > '.join('class ' + d for d in str(thr.get('precedence', '2,1,3')).split(','))} (vision lost "
+            "over the deck right after class 1), then left the region, then gate time-out. "
             "Thresholds: " + ", ".join(f"`{k}` = {v}" for k, v in thr.items() if k != "precedence") + ".\n"
         )
     sig_rows = []
@@ -550,6 +574,12 @@ def _campaign_section(metrics: Mapping[str, Any]) -> str:
         ("time limit (s)", metrics.get("time_limit_s")),
         ("policy", (metrics.get("policy") or {}).get("path", "n/a")),
         ("policy sha256", (metrics.get("policy") or {}).get("sha256", "n/a")),
+        *[
+            (f"{name} policy", f"{p.get('path')} (sha256 {str(p.get('sha256'))[:16]}...)")
+            for name, p in (metrics.get("policies") or {}).items()
+            if name != "ppo"
+        ],
+        ("PD gains", (metrics.get("pd_gains") or {}).get("source")),
         ("wall time (s)", None if metrics.get("wall_s") is None else f"{metrics['wall_s']:.2f}"),
     ]
     lines = [f"- {k}: {v}" for k, v in items if v is not None]
