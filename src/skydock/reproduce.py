@@ -1,14 +1,21 @@
-"""``skydock reproduce``: the main job, on built-in defaults.
+"""``skydock reproduce``: the main job, on built-in defaults (the paper's configuration, in MuJoCo).
 
-1. train the recovery policy (warm start + PPO) into ``OUT/train/`` (or take ``--policy``);
-2. tune the PD baseline's gains on tuning seeds into ``OUT/tune_pd/`` (or take ``--pd-gains``);
-3. evaluate PPO, the tuned PD and the teacher on the same held-out episodes;
-4. fly ``mission_trials`` randomised full missions per outdoor condition (near,
+1. train the recovery policy (warm start + PPO) in ``training.world`` (MuJoCo) into
+   ``OUT/train/`` (or take ``--policy``); the warm start alone is kept (``policy_bc.npz``);
+2. tune the PD baseline's gains with Optuna on tuning seeds in ``tuning.world`` into
+   ``OUT/tune_pd/`` (or take ``--pd-gains``);
+3. evaluate, on the same held-out episodes in ``evaluation.world``: the teacher, the warm
+   start alone (``bc``), PPO at the paper's budget (``ppo``), PPO at the longer shipped
+   budget (``ppo_long``) and the tuned PD, with McNemar tests PPO vs BC and PPO vs PD;
+4. the same controllers with skydock's latency-compensated estimator on the first
+   ``compensated_episodes`` of those episodes (``OUT/compensated/``), reported beside the
+   paper's configuration, not instead of it;
+5. fly ``mission_trials`` randomised full missions per outdoor condition (near,
    translating) in the MuJoCo world with the trained policy into ``OUT/missions/``
    (ULog files, the outdoor table computed from them, invariants checked);
-5. write ``OUT/metrics.json``, ``OUT/episodes.csv``, the figures (training reward and
-   checkpoint success, held-out comparison, failure classes, traces) and
-   ``OUT/report.md`` with the comparison against the paper's figures.
+6. write ``OUT/metrics.json``, ``OUT/episodes.csv``, the figures (training curves per
+   curriculum difficulty, checkpoint success, held-out comparison, failure classes, traces)
+   and ``OUT/report.md`` with the comparison against the paper's figures.
 """
 
 from __future__ import annotations
@@ -19,9 +26,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from skydock.config import SkydockConfig, to_toml
+from skydock.config import SkydockConfig, to_toml, with_overrides
+from skydock.controllers.base import Controller
 from skydock.controllers.pd import PDController
-from skydock.controllers.policy import load_policy
+from skydock.controllers.policy import MLPPolicy, load_policy
 from skydock.controllers.teacher import TeacherController
 from skydock.errors import InputFileError, SkydockError
 from skydock.runio import write_json_atomic, write_text_atomic
@@ -72,6 +80,27 @@ def _tuning_section(tuning: dict[str, Any] | None, ppo_episodes: int | None) -> 
     )
 
 
+def _compensated_section(comp: dict[str, Any], main: dict[str, Any]) -> str:
+    """Markdown: each controller in the paper's configuration and with the compensated estimator."""
+    lines = [
+        f"skydock's improvement, not the paper's configuration: marker detections compared with the RTK estimate "
+        f"at their capture time (`autonomy.estimator.latency_compensation = true`). The same controllers on the "
+        f"first {comp['episodes']} held-out episodes (`compensated/`); the policies were trained without it.",
+        "",
+        "| controller | paper's configuration | compensated estimator | unsafe contacts (compensated) |",
+        "|---|---|---|---|",
+    ]
+    for name, m in comp["controllers"].items():
+        base = main["controllers"].get(name)
+        lo, hi = m["success_ci95"]
+        base_s = "n/a" if base is None else f"{100 * base['success_rate']:.2f} %"
+        lines.append(
+            f"| {name} | {base_s} | {100 * m['success_rate']:.2f} % [{100 * lo:.2f}, {100 * hi:.2f}] | "
+            f"{m['unsafe_contacts']} |"
+        )
+    return "\n".join(lines)
+
+
 def reproduce(
     cfg: SkydockConfig,
     out: Path,
@@ -81,9 +110,11 @@ def reproduce(
     progress: bool = True,
     command: str = "",
     mission_trials: int = 0,
+    compensated_episodes: int = 0,
 ) -> list[str]:
     """Run the whole job into the prepared folder ``out``; returns summary lines."""
     from skydock.commands.evaluate import run_evaluation
+    from skydock.controllers.policy import shipped_policy_path
     from skydock.evaluation.report import (
         FIG_CHECKPOINT_SUCCESS,
         FIG_TRAINING_REWARD,
@@ -108,19 +139,34 @@ def reproduce(
         plot_training_reward(rows[1:], full, out / FIG_TRAINING_REWARD)
         plot_checkpoint_success(rows, out / FIG_CHECKPOINT_SUCCESS)
     policy = load_policy(policy_path, name="ppo")
+    # the warm start alone: this run's, or the one saved beside a given policy (never a mismatched shipped one)
+    bc_path = policy_path.parent / "policy_bc.npz"
+    if policy_path == shipped_policy_path("ppo"):
+        bc_path = shipped_policy_path("bc")
+    learned: dict[str, MLPPolicy] = {"ppo": policy}
+    paths: dict[str, Path] = {"ppo": policy_path}
+    if bc_path.is_file():
+        learned["bc"] = load_policy(bc_path, name="bc")
+        paths["bc"] = bc_path
+    long_path = shipped_policy_path("ppo_long")
+    if long_path.is_file():
+        learned["ppo_long"] = load_policy(long_path, name="ppo_long")
+        paths["ppo_long"] = long_path
     t_train = time.perf_counter() - t0
 
     tuning: dict[str, Any] | None = None
     if pd_gains_path is None:
         (out / "tune_pd").mkdir(exist_ok=True)
-        tuning = tune_pd(cfg, out / "tune_pd", progress=False)
+        tuning = tune_pd(cfg, out / "tune_pd", progress=progress)
         eval_cfg = dataclasses.replace(
             cfg, autonomy=dataclasses.replace(cfg.autonomy, pd=type(cfg.autonomy.pd)(**tuning["gains"]))
         )
+        pd_source = f"tuned in this run (tune_pd/pd_gains.toml, {cfg.tuning.world} world)"
     else:
         if not pd_gains_path.is_file():
             raise InputFileError(f"PD gains file {pd_gains_path} does not exist")
         eval_cfg = pd_config_from_file(pd_gains_path, cfg)
+        pd_source = f"tuned gains from {pd_gains_path}"
     t_tune = time.perf_counter() - t0 - t_train
 
     ppo_episodes = None
@@ -144,7 +190,7 @@ def reproduce(
             sub = out / "missions" / scenario
             sub.mkdir(parents=True, exist_ok=True)
             try:
-                m = run_campaign(cfg, scenario, mission_trials, 0, policy, sub, progress=progress)
+                m = run_campaign(eval_cfg, scenario, mission_trials, 0, policy, sub, progress=progress)
             except InvariantViolationError as exc:
                 m = json.loads((sub / "metrics.json").read_text())
                 m["error"] = str(exc)
@@ -154,23 +200,67 @@ def reproduce(
         sections.append(("Full missions (paper, outdoor table)", "\n\n".join(blocks)))
     t_missions = time.perf_counter() - t0 - t_train - t_tune
     ev = eval_cfg.evaluation
+    n_eval = ev.episodes if episodes is None else episodes
+    controllers: dict[str, Controller] = {"teacher": TeacherController(eval_cfg.autonomy)}
+    controllers.update({k: learned[k] for k in ("bc", "ppo", "ppo_long") if k in learned})
+    controllers["pd"] = PDController(eval_cfg.autonomy)
+    comp_metrics: dict[str, Any] | None = None
+    if compensated_episodes > 0:
+        comp_cfg = with_overrides(eval_cfg, {"autonomy.estimator.latency_compensation": True})
+        comp_metrics = run_evaluation(
+            comp_cfg,
+            controllers,
+            out / "compensated",
+            episodes=min(compensated_episodes, n_eval),
+            seed=ev.seed,
+            difficulty=ev.difficulty,
+            force=True,
+            policy_path=policy_path,
+            world=ev.world,
+            policy_paths=paths,
+            pd_gains_source=pd_source,
+            progress=progress,
+        )
+    t_comp = time.perf_counter() - t0 - t_train - t_tune - t_missions
+    # the main evaluation last: its metrics.json marks the run complete
     metrics = run_evaluation(
         eval_cfg,
-        {"ppo": policy, "pd": PDController(eval_cfg.autonomy), "teacher": TeacherController(eval_cfg.autonomy)},
+        controllers,
         out,
-        episodes=ev.episodes if episodes is None else episodes,
+        episodes=n_eval,
         seed=ev.seed,
         difficulty=ev.difficulty,
         force=True,  # the folder was prepared (and checked) by the command
         policy_path=policy_path,
+        world=ev.world,
         extra_sections=sections,
+        policy_paths=paths,
+        pd_gains_source=pd_source,
+        progress=progress,
     )
+    if comp_metrics is not None:
+        from skydock.evaluation.report import PAPER_TARGETS, write_report
+
+        sections.append(
+            (
+                "skydock's compensated estimator (beside the paper's configuration)",
+                _compensated_section(comp_metrics, metrics),
+            )
+        )
+        metrics["compensated"] = {
+            "episodes": comp_metrics["episodes"],
+            "success_rate": {n: m["success_rate"] for n, m in comp_metrics["controllers"].items()},
+            "unsafe_contacts": {n: m["unsafe_contacts"] for n, m in comp_metrics["controllers"].items()},
+        }
+        write_report(out, metrics, PAPER_TARGETS, sections)
+        write_json_atomic(out / "metrics.json", metrics)
     total = time.perf_counter() - t0
     timing = {
         "train_s": t_train,
         "tune_pd_s": t_tune,
         "missions_s": t_missions,
-        "evaluate_s": total - t_train - t_tune - t_missions,
+        "compensated_s": t_comp,
+        "evaluate_s": total - t_train - t_tune - t_missions - t_comp,
         "total_s": total,
     }
     summary = {
@@ -178,6 +268,10 @@ def reproduce(
         "command": command,
         "policy": str(policy_path),
         "pd_gains": dataclasses.asdict(eval_cfg.autonomy.pd),
+        "world": {"training": cfg.training.world, "tuning": cfg.tuning.world, "evaluation": ev.world},
+        "compensated": None
+        if comp_metrics is None
+        else {n: m["success_rate"] for n, m in comp_metrics["controllers"].items()},
         "missions": {
             k: {f: m[f] for f in ("trials", "successes", "success_rate", "success_ci95", "invariants_ok")}
             for k, m in missions.items()

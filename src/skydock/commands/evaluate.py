@@ -186,6 +186,7 @@ def run_evaluation(
     figures: bool = True,
     policy_paths: Mapping[str, str | Path] | None = None,
     pd_gains_source: str | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Evaluate in the held-out seed space and write the run folder; returns the metrics dict.
 
@@ -213,6 +214,7 @@ def run_evaluation(
         batch=batch,
         trace_episodes=trace_episodes,
         world=world,
+        progress=progress,
     )
     fc = failure_class_config(cfg)
     labels = {name: label_failures(t, fc) for name, t in tables.items()}
@@ -304,6 +306,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         world=world,
         policy_paths=policy_paths,
         pd_gains_source=pd_source,
+        progress=not args.quiet,
     )
     for name, m in metrics["controllers"].items():
         lo, hi = m["success_ci95"]
@@ -369,4 +372,5 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_evaluate)

@@ -22,6 +22,8 @@ def _cfg(args: argparse.Namespace) -> SkydockConfig:
     cfg = load_config(args.config, args.overrides)
     if getattr(args, "seed", None) is not None:
         cfg = with_overrides(cfg, {"training.seed": args.seed})
+    if getattr(args, "world", None) is not None:
+        cfg = with_overrides(cfg, {"training.world": args.world})
     return cfg
 
 
@@ -44,6 +46,8 @@ def _tune(args: argparse.Namespace) -> int:
     from skydock.learning.tune_pd import tune_pd
 
     cfg = load_config(args.config, args.overrides)
+    if args.world is not None:
+        cfg = with_overrides(cfg, {"tuning.world": args.world})
     out = prepare_run_dir(args.out, args.force, marker="pd_tuning.json")
     write_text_atomic(out / "config.toml", to_toml(cfg))
     r = tune_pd(cfg, out, progress=not args.quiet)
@@ -60,6 +64,10 @@ def _reproduce(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.overrides)
     if args.mission_trials < 0:
         raise SkydockError(f"--mission-trials must be >= 0, got {args.mission_trials}")
+    if args.compensated_episodes < 0:
+        raise SkydockError(f"--compensated-episodes must be >= 0, got {args.compensated_episodes}")
+    if args.episodes is not None and args.episodes < 1:
+        raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
     out = prepare_run_dir(args.out, args.force, marker="metrics.json")
     summary = reproduce(
         cfg,
@@ -70,6 +78,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command=_command_line(),
         mission_trials=args.mission_trials,
+        compensated_episodes=args.compensated_episodes,
     )
     for line in summary:
         print(line)
@@ -77,16 +86,26 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("train", help="behaviour-cloning warm start + PPO on the terminal simulator")
+    p = sub.add_parser("train", help="behaviour-cloning warm start + PPO, in MuJoCo (default) or the surrogate")
     add_config_arguments(p)
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--seed", type=int, default=None, help="training seed (overrides training.seed)")
+    p.add_argument(
+        "--world",
+        choices=("rigid", "terminal"),
+        default=None,
+        help="training world: the MuJoCo rigid-body world (rigid, as the paper) or the first-order surrogate "
+        "(terminal, fast); default training.world (rigid)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 
     p = sub.add_parser("tune-pd", help="tune the PD baseline's gains (Optuna) on tuning seeds")
     add_config_arguments(p)
+    p.add_argument(
+        "--world", choices=("rigid", "terminal"), default=None, help="tuning world (default tuning.world, rigid)"
+    )
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -107,5 +126,12 @@ def register(sub: Any) -> None:
         type=int,
         default=20,
         help="full missions per outdoor condition in MuJoCo with the trained policy (0: skip; default 20)",
+    )
+    p.add_argument(
+        "--compensated-episodes",
+        type=int,
+        default=500,
+        help="held-out episodes of the same controllers with skydock's latency-compensated estimator, reported "
+        "beside the paper's configuration (0: skip; default 500)",
     )
     p.set_defaults(func=_reproduce)

@@ -27,6 +27,7 @@ reproducible for the same arguments.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -118,7 +119,7 @@ def _as_mapping(controllers: Sequence[Controller] | Mapping[str, Controller]) ->
 
 
 def _run_batch(
-    sim: TerminalRecoverySim, seed: int, controller: Controller, n_trace: int
+    sim: TerminalRecoverySim, seed: int, controller: Controller, n_trace: int, bar: Any = None
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """One episode per row (``sim.reset(seed=seed)``); the per-episode arrays and the first rows' traces."""
     n = sim.n
@@ -151,6 +152,8 @@ def _run_batch(
             action[live] = controller.act(obs[live])
         res = sim.step(action)
         obs = res.obs
+        if bar is not None:
+            bar.update(1)
         if n_trace:
             record(step)  # the step that ends an episode is still recorded
         if res.done_rows.size:
@@ -160,6 +163,8 @@ def _run_batch(
             if n_trace:
                 alive &= ~ended[:n_trace]
             if ended.all():
+                if bar is not None:
+                    bar.update(sim.max_steps - step)
                 break
     if not ended.all():  # cannot happen: the time limit truncates every running row
         raise RuntimeError(f"{int((~ended).sum())} episodes did not end within {sim.max_steps} steps")
@@ -176,8 +181,12 @@ def evaluate_controllers(
     batch: int = DEFAULT_BATCH,
     trace_episodes: int = 0,
     world: str = "terminal",
+    progress: bool = False,
 ) -> dict[str, EpisodeTable]:
-    """Run every controller on the same ``episodes`` episodes; one table per controller name."""
+    """Run every controller on the same ``episodes`` episodes; one table per controller name.
+
+    ``progress``: a progress bar (stderr) over the control steps of every controller and batch.
+    """
     cfg = cfg if cfg is not None else SkydockConfig()
     ctrl = _as_mapping(controllers)
     sizes = batch_sizes(int(episodes), int(batch))
@@ -185,6 +194,19 @@ def evaluate_controllers(
     n_trace = max(0, min(int(trace_episodes), sizes[0]))
     sims: dict[int, TerminalRecoverySim] = {}
     tables: dict[str, EpisodeTable] = {}
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        max_steps = math.ceil(cfg.episode.time_limit_s / cfg.timing.control_dt_s - 1e-9)
+        bar = tqdm(
+            total=len(ctrl) * len(sizes) * max_steps,
+            desc=f"evaluate ({world}, {int(episodes)} episodes x {len(ctrl)})",
+            unit="step",
+            file=sys.stderr,
+        )
     try:
         for name, controller in ctrl.items():
             t0 = time.perf_counter()
@@ -194,7 +216,9 @@ def evaluate_controllers(
                 sim = sims.get(rows)
                 if sim is None:
                     sim = sims[rows] = make_world(world, rows, cfg, s, seed_space, difficulty, auto_reset=False)
-                cols, tr = _run_batch(sim, s, controller, n_trace if b == 0 else 0)
+                if bar is not None:
+                    bar.set_postfix_str(name)
+                cols, tr = _run_batch(sim, s, controller, n_trace if b == 0 else 0, bar)
                 cols["batch"] = np.full(rows, b, dtype=np.int64)
                 cols["row"] = np.arange(rows, dtype=np.int64)
                 parts.append(cols)
@@ -220,6 +244,8 @@ def evaluate_controllers(
     finally:
         for sim in sims.values():
             sim.close()
+        if bar is not None:
+            bar.close()
     check_common_episodes(tables)
     return tables
 

@@ -335,50 +335,81 @@ def _column(rows: Iterable[Mapping[str, Any]], key: str) -> np.ndarray:
     return np.array([_num(r.get(key)) for r in rows], dtype=float)
 
 
+def _thousands(v: float, _pos: int) -> str:
+    return f"{v / 1000:.0f}k" if v else "0"
+
+
+def _make_formatter() -> Any:
+    from matplotlib.ticker import FuncFormatter
+
+    return FuncFormatter(_thousands)
+
+
 def plot_training_reward(
     csv_rows: Sequence[Mapping[str, Any]], curriculum_end_transitions: float | None, path: str | Path
 ) -> Path:
-    """Mean step reward over PPO transitions, the curriculum's end dashed (Fig. (a)).
+    """Training curves that read across the curriculum ramp (Fig. (a)).
 
-    ``csv_rows``: dicts (numbers or CSV strings) with ``transitions``,
-    ``mean_step_reward`` and optionally ``difficulty`` (drawn on a second axis).
+    Left: mean step reward per PPO update; right: success of the training episodes that ended in
+    each update's rollout. Each point is coloured by the update's curriculum difficulty (the ramp
+    makes episodes harder, so a falling reward during the ramp is not a failure to learn); the
+    first update at full difficulty is dashed, after it a rise is learning at a fixed difficulty.
+    ``csv_rows``: dicts (numbers or CSV strings) with ``transitions``, ``mean_step_reward``,
+    ``train_success_rate`` and ``difficulty``.
     """
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+
     rows = list(csv_rows)
-    x, y, d = _column(rows, "transitions"), _column(rows, "mean_step_reward"), _column(rows, "difficulty")
-    fig, axes = _figure(7.0, 3.8)
-    ax = axes[0][0]
-    ok = np.isfinite(x) & np.isfinite(y)
-    ax.plot(x[ok], y[ok], color=_COLORS["ppo"], marker="o", ms=3, lw=1.4, label="mean step reward")
-    if curriculum_end_transitions is not None and math.isfinite(float(curriculum_end_transitions)):
-        ax.axvline(float(curriculum_end_transitions), color="k", ls="--", lw=1.0, label="full curriculum difficulty")
-    if np.isfinite(d).any():
-        bx = ax.twinx()
-        okd = np.isfinite(x) & np.isfinite(d)
-        bx.plot(x[okd], d[okd], color="0.5", lw=1.0, alpha=0.7)
-        bx.set_ylabel("curriculum difficulty", color="0.4")
-        bx.set_ylim(-0.05, 1.05)
-    ax.set_xlabel("PPO transitions")
-    ax.set_ylabel("mean step reward")
-    ax.set_title("PPO training: mean step reward")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
+    x, d = _column(rows, "transitions"), _column(rows, "difficulty")
+    fig, axes = _figure(11.0, 4.0, ncols=2)
+    norm = Normalize(0.0, 1.0)
+    cmap = colormaps["viridis"]
+    panels = (
+        ("mean_step_reward", "mean step reward", 1.0, "PPO training: mean step reward per update"),
+        ("train_success_rate", "training-episode success (%)", 100.0, "PPO training: success of the rollout episodes"),
+    )
+    scatter = None
+    for ax, (key, label, scale, title) in zip(axes[0], panels):
+        y = scale * _column(rows, key)
+        ok = np.isfinite(x) & np.isfinite(y)
+        ax.plot(x[ok], y[ok], color="0.6", lw=1.0, zorder=1)
+        dd = np.where(np.isfinite(d), d, 1.0)
+        scatter = ax.scatter(x[ok], y[ok], c=dd[ok], cmap=cmap, norm=norm, s=22, zorder=2, edgecolors="none")
+        if curriculum_end_transitions is not None and math.isfinite(float(curriculum_end_transitions)):
+            ax.axvline(float(curriculum_end_transitions), color="k", ls="--", lw=1.0, label="full difficulty from here")
+            ax.legend(fontsize=8, loc="best")
+        if not ok.any():
+            ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center")
+        ax.set_xlabel("PPO transitions")
+        if np.isfinite(x).any():
+            ax.set_xlim(0.0, 1.03 * float(np.nanmax(x)))
+        ax.xaxis.set_major_formatter(_make_formatter())
+        ax.set_ylabel(label)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    if scatter is not None:
+        cb = fig.colorbar(scatter, ax=list(axes[0]), fraction=0.025, pad=0.02)
+        cb.set_label("curriculum difficulty")
     return save_figure_atomic(fig, path)
 
 
 def plot_checkpoint_success(csv_rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """Deterministic checkpoint success over training with its 95 % interval (Fig. (b)).
+    """Deterministic checkpoint success at full difficulty over training, with its 95 % interval (Fig. (b)).
 
-    Rows without ``checkpoint_success_rate`` (updates with no checkpoint evaluation) are
-    skipped; the x axis is ``transitions`` where present, else ``update``.
+    Every checkpoint is evaluated on the same independent episodes at full difficulty, so the curve
+    shows learning without the curriculum's confound; update 0 is the warm start alone (dashed
+    reference). Rows without ``checkpoint_success_rate`` (updates not evaluated) are skipped; the x
+    axis is ``transitions`` where present, else ``update``. The y axis is zoomed to the data.
     """
     rows = list(csv_rows)
     s = _column(rows, "checkpoint_success_rate")
     lo, hi = _column(rows, "checkpoint_success_ci95_low"), _column(rows, "checkpoint_success_ci95_high")
     x = _column(rows, "transitions")
+    upd = _column(rows, "update")
     xlabel = "PPO transitions"
     if not np.isfinite(x[np.isfinite(s)]).all():
-        x, xlabel = _column(rows, "update"), "PPO update"
+        x, xlabel = upd, "PPO update"
     ok = np.isfinite(s) & np.isfinite(x)
     fig, axes = _figure(7.0, 3.8)
     ax = axes[0][0]
@@ -386,13 +417,20 @@ def plot_checkpoint_success(csv_rows: Sequence[Mapping[str, Any]], path: str | P
         xs, ss = x[ok], 100 * s[ok]
         lo_ok, hi_ok = np.where(np.isfinite(lo[ok]), 100 * lo[ok], ss), np.where(np.isfinite(hi[ok]), 100 * hi[ok], ss)
         ax.fill_between(xs, lo_ok, hi_ok, color=_COLORS["ppo"], alpha=0.2, lw=0, label="95 % Wilson CI")
-        ax.plot(xs, ss, color=_COLORS["ppo"], marker="o", ms=4, lw=1.4, label="deterministic checkpoint success")
+        ax.plot(xs, ss, color=_COLORS["ppo"], marker="o", ms=4, lw=1.4, label="checkpoint success (full difficulty)")
+        start = np.flatnonzero(ok & (upd == 0))
+        if start.size:
+            ax.axhline(100 * s[start[0]], color="0.3", ls="--", lw=1.0, label="warm start alone (update 0)")
+        ymin = max(0.0, float(np.nanmin(lo_ok)) - 5.0)
+        ax.set_ylim(ymin, min(100.5, max(float(np.nanmax(hi_ok)) + 3.0, ymin + 10.0)))
         ax.legend(fontsize=8, loc="lower right")
     else:
         ax.text(0.5, 0.5, "no checkpoint evaluations", transform=ax.transAxes, ha="center")
+        ax.set_ylim(0, 102)
     ax.set_xlabel(xlabel)
+    if xlabel == "PPO transitions":
+        ax.xaxis.set_major_formatter(_make_formatter())
     ax.set_ylabel("success (%)")
-    ax.set_ylim(0, 102)
     ax.set_title("Checkpoint success on independent randomized episodes")
     ax.grid(alpha=0.3)
     fig.tight_layout()
