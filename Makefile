@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.skydock-installed
 
-.PHONY: venv test test-all lint reproduce bench docs clean
+.PHONY: venv test test-all lint reproduce bench docs ship clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -37,6 +37,21 @@ bench: $(STAMP)
 
 docs: $(STAMP)
 	$(BIN)/skydock docs --out docs/parameters.md
+
+# Retrain everything shipped in src/skydock/data/policies/ on built-in defaults (MuJoCo; see its README).
+SHIP_DIR := src/skydock/data/policies
+LONG_UPDATES ?= 96
+ship: $(STAMP)
+	$(BIN)/skydock train --out runs/ship --seed 0 --force --quiet
+	$(BIN)/skydock train --out runs/ship_long --seed 0 --force --quiet --set training.ppo.updates=$(LONG_UPDATES) --set training.checkpoint_every=8
+	$(BIN)/skydock tune-pd --out runs/ship_pd --force --quiet
+	cp runs/ship/policy.npz $(SHIP_DIR)/ppo_default.npz
+	cp runs/ship/train_metrics.json $(SHIP_DIR)/ppo_default.train_metrics.json
+	cp runs/ship/policy_bc.npz $(SHIP_DIR)/bc_default.npz
+	cp runs/ship_long/policy.npz $(SHIP_DIR)/ppo_long.npz
+	cp runs/ship_long/train_metrics.json $(SHIP_DIR)/ppo_long.train_metrics.json
+	cp runs/ship_pd/pd_gains.toml $(SHIP_DIR)/pd_default.toml
+	cp runs/ship_pd/pd_tuning.json $(SHIP_DIR)/pd_default.tuning.json
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info

@@ -55,8 +55,12 @@ def run_sweep_to_dir(
     batch: int = DEFAULT_BATCH,
     force: bool = False,
     progress: bool = False,
+    pd_gains_source: str | None = None,
 ) -> dict[str, Any]:
-    """Run the sweep and write the run folder; returns the metrics dict (with ``wall_s``, seconds)."""
+    """Run the sweep and write the run folder; returns the metrics dict (with ``wall_s``, seconds).
+
+    ``pd_gains_source`` says where the PD's gains came from (recorded in ``metrics.json``).
+    """
     if world not in WORLDS:
         raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
     if episodes < 1:
@@ -75,6 +79,10 @@ def run_sweep_to_dir(
     for spec in metrics["grid"]:
         figures[spec["param"]] = figure_name(spec["param"])
         plot_parameter(metrics, spec, out / figures[spec["param"]])
+    if pd_gains_source is not None:
+        from dataclasses import asdict
+
+        metrics["pd_gains"] = {"source": pd_gains_source, "gains": asdict(cfg.autonomy.pd)}
     metrics["files"] = {
         "config": "config.toml",
         "csv": "sweep.csv",
@@ -94,6 +102,13 @@ def _sweep(args: argparse.Namespace) -> int:
     if (Path(args.out) / "metrics.json").exists() and not args.force:
         prepare_run_dir(args.out, force=False)  # its one-line error, before the config builds (seconds)
     cfg = load_config(args.config, args.overrides)
+    pd_source = None
+    if "pd" in names:
+        from skydock.commands.evaluate import resolve_pd_gains
+
+        cfg, pd_source = resolve_pd_gains(cfg, args.pd_gains)  # the shipped tuned gains unless gains are given
+    elif args.pd_gains is not None:
+        raise SkydockError("--pd-gains is only used by the pd controller, which is not in --controllers")
     seed = cfg.evaluation.seed if args.seed is None else args.seed
     if seed < 0:
         raise SkydockError(f"--seed must be at least 0, got {seed}")
@@ -108,7 +123,10 @@ def _sweep(args: argparse.Namespace) -> int:
         world=args.world,
         force=args.force,
         progress=not args.quiet,
+        pd_gains_source=pd_source,
     )
+    if pd_source is not None:
+        print(f"pd gains: {pd_source}", file=sys.stderr)
     if not args.quiet:
         print(
             f"wrote {args.out}: {metrics['n_points']} points x {len(names)} controllers x {args.episodes} episodes "
@@ -148,6 +166,11 @@ def register(sub: Any) -> None:
         help="episodes per point and controller (default %(default)s)",
     )
     p.add_argument("--world", choices=WORLDS, default="terminal", help="simulation world (default terminal)")
+    p.add_argument(
+        "--pd-gains",
+        metavar="FILE",
+        help="PD gains (pd_gains.toml / pd_tuning.json); default: the shipped tuned gains unless the config sets them",
+    )
     p.add_argument(
         "--seed",
         type=int,

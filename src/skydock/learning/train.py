@@ -71,6 +71,35 @@ def config_digest(cfg: SkydockConfig) -> str:
     return hashlib.sha256(to_toml(cfg).encode("utf-8")).hexdigest()[:16]
 
 
+# Config sections a trained policy depends on (the worlds, sensors, autonomy and training; not, e.g., the
+# field-log analysis or the mission scenarios).
+TRAINING_SECTIONS = (
+    "timing",
+    "vehicles",
+    "sensors",
+    "disturbances",
+    "carrier",
+    "initial",
+    "reward",
+    "success",
+    "episode",
+    "curriculum",
+    "autonomy",
+    "terminal",
+    "training",
+    "rigid",
+    "rigid_world",
+)
+
+
+def training_config_digest(cfg: SkydockConfig) -> str:
+    """Digest of the :data:`TRAINING_SECTIONS` of the config: equal digests, same training problem."""
+    h = hashlib.sha256()
+    for name in TRAINING_SECTIONS:
+        h.update(f"[{name}]\n{to_toml(getattr(cfg, name))}".encode())
+    return h.hexdigest()[:16]
+
+
 @dataclass
 class TrainResult:
     policy: MLPPolicy
@@ -285,6 +314,7 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
             "checkpoint_seed_space": SEED_SPACE_CHECKPOINT,
         },
         "config_digest": config_digest(cfg),
+        "training_config_digest": training_config_digest(cfg),
         "world": tc.world,
         "ppo_transitions": ppo.updates * ppo.n_envs * ppo.n_steps,
         "ppo_updates": ppo.updates,
