@@ -73,9 +73,19 @@ def run_terminal_bench(cfg: SkydockConfig, seconds: float = 1.0) -> dict[str, An
     return {"benchmark": "terminal_simulator", "machine": machine_info(), "results": results}
 
 
-def rigid_throughput(n_envs: int, cfg: SkydockConfig, seconds: float = 2.0) -> dict[str, Any]:
-    """Control steps/s of the MuJoCo world (all loops, fixed action) and, in the same run, the raw
-    ``mj_step`` rate of the same model with no controller, expressed in control steps/s."""
+def rigid_throughput(
+    n_envs: int, cfg: SkydockConfig, seconds: float = 2.0, threads: tuple[int, ...] = (1, 2), rounds: int = 4
+) -> dict[str, Any]:
+    """Control steps/s of the MuJoCo world (all loops, fixed action) with each thread count of ``threads``
+    and, in the same run, the raw ``mj_step`` rate of the same shard models (serial and with the largest
+    thread count), expressed in control steps/s.
+
+    The thread counts are timed in ``rounds`` interleaved windows (``seconds / rounds`` each, the same
+    world switched between them), so that the machine's load drifts into every count alike; the
+    ratio to one thread is reported as the ratio of the totals and the median of the per-round ratios.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
     import mujoco
 
     from skydock.sim.rigid.world import RigidRecoveryWorld
@@ -83,38 +93,86 @@ def rigid_throughput(n_envs: int, cfg: SkydockConfig, seconds: float = 2.0) -> d
     world = RigidRecoveryWorld(n_envs, cfg, seed=12345, auto_reset=True, track_stats=False)
     action = np.zeros((n_envs, 3))
     action[:, 2] = -0.2
-    for _ in range(3):
-        world.step(action)
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        world.step(action)
-        steps += 1
-    full = steps * n_envs / (time.perf_counter() - t0)
-    m, d = world.model, world.data
+    steps = dict.fromkeys(threads, 0)
+    spent = dict.fromkeys(threads, 0.0)
+    per_round: dict[int, list[float]] = {k: [] for k in threads}
+    used = {}
+    for k in threads:  # warm-up of every thread count
+        world.threads = k
+        used[k] = world.threads
+        for _ in range(3):
+            world.step(action)
+    for _ in range(rounds):
+        for k in threads:
+            world.threads = k
+            done, t0 = 0, time.perf_counter()
+            while (elapsed := time.perf_counter() - t0) < seconds / rounds:
+                world.step(action)
+                done += 1
+            steps[k] += done
+            spent[k] += elapsed
+            per_round[k].append(done * n_envs / elapsed)
+    rate = {k: steps[k] * n_envs / spent[k] for k in threads}
+    world.threads = 1
     per_control = cfg.timing.control_dt_s / cfg.timing.physics_dt_s
-    # Raw stepping of the same model in the world's own state (contacts included): without
-    # the controllers the held forces would make it diverge, so the state is restored every
+    # Raw stepping of the same models in the world's own state (contacts included): without
+    # the controllers the held forces would make them diverge, so the state is restored every
     # 25 steps (0.1 s) and only the mj_step calls are timed.
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    snapshot = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, d, snapshot, spec)
-    k, spent = 0, 0.0
-    while spent < seconds / 2:
-        mujoco.mj_setState(m, d, snapshot, spec)
-        t0 = time.perf_counter()
+    snapshots = []
+    for sh in world.shards:
+        snap = np.empty(mujoco.mj_stateSize(sh.model, spec))
+        mujoco.mj_getState(sh.model, sh.data, snap, spec)
+        snapshots.append(snap)
+
+    def restore() -> None:
+        for sh, snap in zip(world.shards, snapshots, strict=True):
+            mujoco.mj_setState(sh.model, sh.data, snap, spec)
+
+    def step25(sh: Any) -> None:
         for _ in range(25):
-            mujoco.mj_step(m, d)
-        spent += time.perf_counter() - t0
-        k += 25
-    raw = k / spent / per_control * n_envs
+            mujoco.mj_step(sh.model, sh.data)
+
+    raw: dict[str, float] = {}
+    k_max = max(threads)
+    with ThreadPoolExecutor(max_workers=max(1, min(k_max, len(world.shards)))) as pool:
+        for name, parallel in (("serial", False), (f"threads_{k_max}", True)):
+            if parallel and k_max == 1:
+                continue
+            k, spent_raw = 0, 0.0
+            while spent_raw < seconds / 2:
+                restore()
+                t0 = time.perf_counter()
+                if parallel:
+                    list(pool.map(step25, world.shards))
+                else:
+                    for sh in world.shards:
+                        step25(sh)
+                spent_raw += time.perf_counter() - t0
+                k += 25
+            raw[name] = k / spent_raw / per_control * n_envs
     world.close()
+    base = rate[threads[0]]
+    best = max(threads, key=lambda t: rate[t])
     return {
         "n_envs": n_envs,
-        "control_steps_per_s": round(full),
-        "simulated_s_per_s": round(full * cfg.timing.control_dt_s, 1),
-        "raw_mujoco_control_steps_per_s": round(raw),
-        "fraction_of_raw": round(full / raw, 3),
+        "shards": len(world.shards),
+        "shard_pairs": cfg.rigid_world.shard_pairs,
+        "threads_used": {f"threads_{k}": used[k] for k in threads},
+        "control_steps_per_s": {f"threads_{k}": round(rate[k]) for k in threads},
+        "speedup_vs_threads_1": {
+            f"threads_{k}": {
+                "total": round(rate[k] / base, 3),
+                "median_of_rounds": round(
+                    float(np.median(np.array(per_round[k]) / np.array(per_round[threads[0]]))), 3
+                ),
+            }
+            for k in threads[1:]
+        },
+        "simulated_s_per_s": round(rate[best] * cfg.timing.control_dt_s, 1),
+        "raw_mujoco_control_steps_per_s": {name: round(v) for name, v in raw.items()},
+        "fraction_of_raw_serial": {f"threads_{k}": round(rate[k] / raw["serial"], 3) for k in threads},
         "target_control_steps_per_s": 20_000,
         "target_fraction_of_raw": 0.40,
-        "meets_target": full >= 20_000 and full / raw >= 0.40,
+        "meets_target": rate[best] >= 20_000 and rate[threads[0]] / raw["serial"] >= 0.40,
     }

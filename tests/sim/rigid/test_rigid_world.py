@@ -173,7 +173,7 @@ def test_hard_touchdown_is_reported_as_a_contact_outcome(tau_s: float) -> None:
             break
     assert outcome in (Outcome.CRASH, Outcome.SUCCESS)
     assert fields["length_s"][0] < 1.2  # ended at the touchdown
-    assert fields["contact_hard"][0] == 1.0 and fields["impact_speed_m_s"][0] > 0.5
+    assert fields["contact_hard"][0] == 1.0 and fields["impact_speed_m_s"][0] > w.cfg.success.vertical_speed_max_m_s
 
 
 def _range_world() -> RigidRecoveryWorld:

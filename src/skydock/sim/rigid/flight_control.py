@@ -242,22 +242,26 @@ class CascadedController:
         """Rotor speeds (N, n_rotors) of exact hover."""
         return np.full((self.n, self.n_rotors), self.params.omega_hover_rad_s)
 
-    def kernel_args(self, dt: float) -> tuple[object, ...]:
-        """The controller's arguments of the kernels (gains, inertia, mixer, state, outputs, filter constants)."""
+    def kernel_args(self, dt: float, rows: slice | None = None) -> tuple[object, ...]:
+        """The controller's arguments of the kernels (gains, inertia, mixer, state, outputs, filter constants).
+
+        ``rows``: the per-row arrays as views of those rows only (a shard of a world).
+        """
         c = self.cfg
+        r = slice(None) if rows is None else rows
         return (
             self.gains,
-            self.row_gains,
+            self.row_gains[r],
             self.J,
             self.mixer.A_k,
             self.mixer.B_k,
-            self.state,
-            self.flags,
-            self._debug,
-            self._omega,
-            self._wrench,
-            self._miss,
-            self._sat,
+            self.state[r],
+            self.flags[r],
+            self._debug[r],
+            self._omega[r],
+            self._wrench[r],
+            self._miss[r],
+            self._sat[r],
             _lpf_alpha(c.vel_d_cutoff_hz, dt),
             _lpf_alpha(c.rate_d_cutoff_hz, dt),
         )

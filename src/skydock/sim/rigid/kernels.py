@@ -44,6 +44,7 @@ __all__ = [
     "N_VEHICLE",
     "attitude_from_thrust_kernel",
     "attitude_rate_setpoint_kernel",
+    "contact_update_kernel",
     "controller_kernel",
     "drag_kernel",
     "mixer_kernel",
@@ -140,7 +141,8 @@ V_DRAG_LIN = 5  # 3
 V_DRAG_QUAD = 8  # 3
 N_VEHICLE = 11
 
-_jit: Any = numba.njit(cache=True)  # the kernels are plain (untyped) callables for mypy
+# nogil: the world steps its shards in threads (the kernels touch only their arguments)
+_jit: Any = numba.njit(cache=True, nogil=True)  # the kernels are plain (untyped) callables for mypy
 
 
 def rows(x: object, n: int, k: int | None = None) -> np.ndarray:
@@ -779,3 +781,42 @@ def true_state_kernel(qpos, qvel, origin, deck_height, seat_height, p_M, v_M, p_
             cam_axis[i, j] = -R_C[i, j, 2]
         tilt[i, 0] = math.atan2(R_M[i, 2, 1], R_M[i, 2, 2])
         tilt[i, 1] = -math.asin(_clip(R_M[i, 2, 0], -1.0, 1.0))
+
+
+@_jit
+def contact_update_kernel(
+    geom1, geom2, foot_row, qpos, qvel, eq_active, eq_ids, hard_speed, cos_tip, bounce_s, dt,
+    touched, in_contact, air, hard, impact, tip, bounce,
+):  # fmt: skip
+    """Contact bookkeeping of one shard after an ``mj_step`` (see :class:`~skydock.sim.rigid.contacts.ContactMonitor`).
+
+    ``geom1`` / ``geom2`` (ncon,) the contacts' geoms, ``foot_row`` geom id -> the shard's pair (-1: not a
+    foot); ``qpos`` (k, 2, 7), ``qvel`` (k, 2, 6) the shard's pairs, ``eq_active[eq_ids]`` their welds.
+    Updates the pairs' ``touched``, ``in_contact``, ``air`` (s off the deck since touching),
+    ``hard``, ``impact`` (m/s), ``tip``, ``bounce`` (k,) in place; returns whether any pair has touched.
+    """
+    k = qpos.shape[0]
+    now = np.zeros(k, dtype=np.bool_)
+    for c in range(geom1.shape[0]):
+        pair = max(foot_row[geom1[c]], foot_row[geom2[c]])
+        if pair >= 0:
+            now[pair] = True
+    any_touched = False
+    for i in range(k):
+        if now[i] and not touched[i]:  # first contact: the impact speed
+            speed = abs(qvel[i, 1, 2] - qvel[i, 0, 2])
+            impact[i] = speed
+            hard[i] = 1.0 if speed > hard_speed else 0.0
+        t = touched[i] or now[i]
+        touched[i] = t
+        cx, cy, cz = _quat_z_axis(qpos[i, 1, 3], qpos[i, 1, 4], qpos[i, 1, 5], qpos[i, 1, 6])
+        mx, my, mz = _quat_z_axis(qpos[i, 0, 3], qpos[i, 0, 4], qpos[i, 0, 5], qpos[i, 0, 6])
+        if t and cx * mx + cy * my + cz * mz < cos_tip:
+            tip[i] = 1.0
+        captured = eq_active[eq_ids[i]] != 0
+        air[i] = air[i] + dt if (t and not now[i] and not captured) else 0.0
+        if air[i] > bounce_s:
+            bounce[i] = 1.0
+        in_contact[i] = now[i]
+        any_touched = any_touched or t
+    return any_touched

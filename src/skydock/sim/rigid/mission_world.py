@@ -115,7 +115,7 @@ class MissionWorld(RigidRecoveryWorld):
         self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
         self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
         self.contacts.reset(idx)
-        self.data.eq_active[self.eq_ids] = 0
+        self.release(idx)
         self.qpos[:, 0, :3] = self.origin + np.array([0.0, 0.0, self._rest_height()])
         self.qpos[:, 0, 3:] = np.array([1.0, 0.0, 0.0, 0.0])
         self.qvel[:] = 0.0

@@ -165,6 +165,7 @@ def build_mjcf(
     ground_contact: bool = False,
     spacing_m: float | None = None,
     altitude_m: float | None = None,
+    cells_xy: np.ndarray | None = None,
 ) -> str:
     """MJCF text for ``n_envs`` pairs (carrier CoM at ``world.altitude_m``, child 1 m above its seat).
 
@@ -172,19 +173,26 @@ def build_mjcf(
     ``ground_contact=True`` (the mission world) gives the carrier landing-gear feet and makes the ground
     plane collide with them (``contype=2``; gear ``conaffinity=2``; the child's feet still touch only decks).
     ``spacing_m`` / ``altitude_m`` override the world config's grid spacing and carrier start altitude.
+    ``cells_xy`` (n_envs, 2) places the pairs (their carriers' start x, y, m) instead of the square grid of
+    ``spacing_m`` (a shard of a larger world keeps its pairs' cells).
     """
     g = world or RigidWorldConfig()
     spacing = g.spacing_m if spacing_m is None else spacing_m
     alt = g.altitude_m if altitude_m is None else altitude_m
     side = int(np.ceil(np.sqrt(n_envs)))
+    if cells_xy is None:
+        cells = [(spacing * (i % side), spacing * (i // side)) for i in range(n_envs)]
+        extent = spacing * side
+    else:
+        xy = np.asarray(cells_xy, dtype=np.float64).reshape(n_envs, 2)
+        cells = [(float(x), float(y)) for x, y in xy]
+        extent = float(np.abs(xy).max()) + spacing
     pairs = "".join(
-        _pair_xml(i, (spacing * (i % side), spacing * (i // side), alt), carrier, child, g, visuals, ground_contact)
-        for i in range(n_envs)
+        _pair_xml(i, (x, y, alt), carrier, child, g, visuals, ground_contact) for i, (x, y) in enumerate(cells)
     )
     welds = "\n    ".join(
         f'<weld name="capture{i}" body1="carrier{i}" body2="child{i}" active="false"/>' for i in range(n_envs)
     )
-    extent = spacing * side
     return f"""<mujoco model="skydock_pairs">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="{_f(physics_dt_s)}" gravity="0 0 -9.80665" integrator="{g.integrator}">

@@ -1,7 +1,12 @@
 """Terminal recovery in the MuJoCo rigid-body world (the paper's transfer model).
 
-``n_envs`` carrier/child pairs live in one ``MjModel`` (see :mod:`model`); one
-``mj_step`` advances them all. Per control step (50 ms) the shared
+``n_envs`` carrier/child pairs live in shards: ``MjModel`` / ``MjData`` of up to
+``rigid_world.shard_pairs`` consecutive pairs each (see :mod:`model`); one ``mj_step`` per
+shard advances its pairs. The shards' physics (fused control/force kernel, ``mj_step``,
+contact bookkeeping; both release the GIL) runs in a thread pool of
+``rigid_world.threads`` workers; the layout depends on ``n_envs`` and ``shard_pairs`` only,
+so results are bit-identical for any thread count. Everything at the control rate (the
+recovery loop, sensing, resets) is one batched call over all rows. Per control step (50 ms) the shared
 :class:`~skydock.sim.recovery_loop.RecoveryLoop` turns the policy's action into the
 child's velocity reference (85/15 lateral blend with a visual servo, vertical descent
 supervised by the safety gate); then, at every 4 ms physics step, the PX4-like cascades
@@ -33,6 +38,10 @@ height), so e = p_M - p_C is 0 when seated, as in the terminal simulator.
 from __future__ import annotations
 
 import math
+import os
+import weakref
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -90,14 +99,37 @@ def _ray_plane(
     return np.where(ok, t, np.nan)
 
 
-def _z_axis(q: np.ndarray) -> np.ndarray:
-    """(N, 4) wxyz quaternions -> (N, 3) body z axes in the world."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
+# MuJoCo warnings after which it has reset the data of a model (every episode of that shard is lost)
+_RESET_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+@dataclass
+class Shard:
+    """One MuJoCo model holding the world's pairs ``rows`` (a slice of its rows, in order)."""
+
+    index: int
+    rows: slice
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    qpos: np.ndarray  # (k, 2, 7) view into data.qpos: [pos(3), quat wxyz(4)] of carrier (0) and child (1)
+    qvel: np.ndarray  # (k, 2, 6) view into data.qvel: [lin vel world(3), ang vel body(3)]
+    qfrc: np.ndarray  # (k, 2, 6) view into data.qfrc_applied
+    eq_ids: np.ndarray  # (k,) the pairs' capture welds
+    resets: int = 0  # MuJoCo data resets (bad qpos / qvel / qacc warnings) seen so far
+
+    def reset_warnings(self) -> int:
+        return sum(int(self.data.warning[w].number) for w in _RESET_WARNINGS)
 
 
 class RigidRecoveryWorld(LoopViews):
-    """Batched terminal recovery in MuJoCo; same interface as :class:`TerminalRecoverySim`."""
+    """Batched terminal recovery in MuJoCo; same interface as :class:`TerminalRecoverySim`.
+
+    ``qpos`` (N, 2, 7), ``qvel`` (N, 2, 6) and ``qfrc`` (N, 2, 6) are the pairs' free-joint
+    states and generalized forces (carrier 0, child 1; model coordinates), the world's own
+    arrays: written into the shards before the physics runs and read back after it, so they
+    may be modified in place between steps. ``model`` / ``data`` are the single shard's
+    (worlds of up to ``shard_pairs`` pairs); ``shards`` lists them all.
+    """
 
     def __init__(
         self,
@@ -121,18 +153,12 @@ class RigidRecoveryWorld(LoopViews):
         self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
         self.dtype: Any = np.float64
         self.pM, self.pC = carrier_params(self.rigid), child_params(self.rigid)
-        xml = build_mjcf(
-            n_envs,
-            self.pM,
-            self.pC,
-            self.world,
-            self.physics_dt,
-            visuals=self.world.visual_geoms,
-            **self._mjcf_options(),
-        )
-        self.model = mujoco.MjModel.from_xml_string(xml)
-        self.data = mujoco.MjData(self.model)
+        self.origin = self._grid_origin()
+        self.shards = self._build_shards()
         self._views()
+        self._pool: ThreadPoolExecutor | None = None
+        self._threads = 1
+        self.threads = self.world.threads
         w = self.world
         self.loop = RecoveryLoop(n_envs, self.cfg, self.dtype, auto_reset, track_stats, w.use_blend, w.gate_enabled)
         self.max_steps = self.loop.max_steps
@@ -163,15 +189,16 @@ class RigidRecoveryWorld(LoopViews):
         self.child_armed = np.ones(n_envs, dtype=bool)  # disarmed: rotors at idle (carried, powered down)
         self.extra_force_C = np.zeros((n_envs, 3))  # external test/scenario force on the child, world, N
         self.range_gap_C = (np.full(n_envs, np.nan), np.zeros(n_envs, dtype=bool))  # last range sample (gap, valid)
-        self.contacts = ContactMonitor(self.model, n_envs, self.cfg.success.vertical_speed_max_m_s)
-        self._bad_qacc = 0
+        self.contacts = ContactMonitor(
+            [sh.model for sh in self.shards], [sh.rows for sh in self.shards], self.cfg.success.vertical_speed_max_m_s
+        )
         self.physics_steps = 0
         self.control_steps = 0
         # constant arguments of the fused physics-step kernel
         h = self.physics_dt
         wake = self.cfg.disturbances.wake
-        self._kernel_M = (*self.ctrl_M.kernel_args(h), *_vehicle_vector(self.pM, h))
-        self._kernel_C = (*self.ctrl_C.kernel_args(h), *_vehicle_vector(self.pC, h))
+        self._vehicle_M = _vehicle_vector(self.pM, h)
+        self._vehicle_C = _vehicle_vector(self.pC, h)
         self._kernel_geometry = (
             float(self.pM.deck_height_m),
             float(self.seat),
@@ -209,21 +236,110 @@ class RigidRecoveryWorld(LoopViews):
         s = self.world.spacing_m
         return np.stack([s * (i % side), s * (i // side), np.full(n, self.world.altitude_m)], axis=1)
 
+    def _build_shards(self) -> list[Shard]:
+        """The MuJoCo models of ``shard_pairs`` consecutive pairs each (the last may hold fewer), at their cells."""
+        out = []
+        per = self.world.shard_pairs
+        for s, lo in enumerate(range(0, self.n, per)):
+            hi = min(lo + per, self.n)
+            k = hi - lo
+            xml = build_mjcf(
+                k,
+                self.pM,
+                self.pC,
+                self.world,
+                self.physics_dt,
+                visuals=self.world.visual_geoms,
+                cells_xy=self.origin[lo:hi, :2],
+                **self._mjcf_options(),
+            )
+            m = mujoco.MjModel.from_xml_string(xml)
+            d = mujoco.MjData(m)
+            assert m.nq == 14 * k and m.nv == 12 * k, "one free carrier and one free child per environment"
+            # Rotor, drag, wake and external wrenches go in as the free joints' generalized forces
+            # [force world(3) at the CoM, torque body(3)]: the same as xfrc_applied for these bodies (CoM at the
+            # origin, free-joint angular DOFs in the body frame), without MuJoCo's per-body Jacobian products.
+            out.append(
+                Shard(
+                    index=s,
+                    rows=slice(lo, hi),
+                    model=m,
+                    data=d,
+                    qpos=d.qpos.reshape(k, 2, 7),
+                    qvel=d.qvel.reshape(k, 2, 6),
+                    qfrc=d.qfrc_applied.reshape(k, 2, 6),
+                    eq_ids=np.array([m.equality(f"capture{i}").id for i in range(k)]),
+                )
+            )
+        return out
+
     def _views(self) -> None:
-        m, d, n = self.model, self.data, self.n
-        assert m.nq == 14 * n and m.nv == 12 * n, "one free carrier and one free child per environment"
-        self.qpos = d.qpos.reshape(n, 2, 7)  # [pos(3), quat wxyz(4)] of carrier (0) and child (1)
-        self.qvel = d.qvel.reshape(n, 2, 6)  # [lin vel world(3), ang vel body(3)]
-        # Rotor, drag, wake and external wrenches go in as the free joints' generalized forces
-        # [force world(3) at the CoM, torque body(3)]: the same as xfrc_applied for these bodies (CoM at the
-        # origin, free-joint angular DOFs in the body frame), without MuJoCo's per-body Jacobian products.
-        self.qfrc = d.qfrc_applied.reshape(n, 2, 6)
-        self.origin = self._grid_origin()
+        n = self.n
+        self.qpos = np.empty((n, 2, 7))
+        self.qvel = np.empty((n, 2, 6))
+        self.qfrc = np.empty((n, 2, 6))
+        self._pull()
+        self.shard_of = np.concatenate([np.full(sh.rows.stop - sh.rows.start, sh.index) for sh in self.shards])
+        self.eq_ids = np.concatenate([sh.eq_ids for sh in self.shards])  # each row's weld id in its shard
         self.deck_B = np.array([0.0, 0.0, self.pM.deck_height_m])
         self.seat = self.world.seated_com_height_m
-        self.eq_ids = np.array([m.equality(f"capture{k}").id for k in range(n)])
         self.hub_bottom = float(self.pC.body_center_B_m[2] - 0.5 * self.pC.body_size_m[2])  # below the child's CoM
         self.seated_range_C = self.seat + self.hub_bottom  # child range reading when seated on a level deck, m
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The MuJoCo model of a one-shard world (``shards[s].model`` in general)."""
+        return self._single().model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MuJoCo data of a one-shard world (``shards[s].data`` in general)."""
+        return self._single().data
+
+    def _single(self) -> Shard:
+        if len(self.shards) != 1:
+            raise AttributeError(f"this world has {len(self.shards)} MuJoCo shards: use world.shards[s].model / .data")
+        return self.shards[0]
+
+    def _push(self) -> None:
+        """World state arrays -> the shards' MuJoCo data."""
+        for sh in self.shards:
+            sh.qpos[:] = self.qpos[sh.rows]
+            sh.qvel[:] = self.qvel[sh.rows]
+
+    def _pull(self) -> None:
+        """The shards' MuJoCo state and applied forces -> the world arrays."""
+        for sh in self.shards:
+            self.qpos[sh.rows] = sh.qpos
+            self.qvel[sh.rows] = sh.qvel
+            self.qfrc[sh.rows] = sh.qfrc
+
+    def _shards_of(self, rows: np.ndarray) -> list[Shard]:
+        return [self.shards[s] for s in np.unique(self.shard_of[rows])]
+
+    def _forward(self, rows: np.ndarray) -> None:
+        """``mj_forward`` of the shards holding ``rows`` after the world state changed."""
+        self._push()
+        for sh in self._shards_of(rows):
+            mujoco.mj_forward(sh.model, sh.data)
+
+    @property
+    def threads(self) -> int:
+        """Worker threads stepping the shards (1: serial in the caller's thread)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        """``0``: ``os.cpu_count()``; capped at the number of shards. Results do not depend on it."""
+        k = int(value) if int(value) > 0 else (os.cpu_count() or 1)
+        k = max(1, min(k, len(self.shards)))
+        if self._pool is not None and k != self._threads:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        self._threads = k
+        if k > 1 and self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="skydock-physics")
+            weakref.finalize(self, self._pool.shutdown, wait=False)
 
     # ------------------------------------------------------------------ seeding and episodes
 
@@ -237,6 +353,10 @@ class RigidRecoveryWorld(LoopViews):
 
     def close(self) -> None:
         self.noise.close()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+            self._threads = 1
 
     def set_difficulty(self, difficulty: float) -> None:
         self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
@@ -269,8 +389,7 @@ class RigidRecoveryWorld(LoopViews):
         self.v_M0[idx] = sc.v_M0_m_s
         self.set_carrier_trim(idx, sc.tilt_static_rad)
         self.p_ref_M[idx] = self.origin[idx]
-        for i in idx:
-            self.data.eq_active[self.eq_ids[i]] = 0
+        self.release(idx)
         q_level = np.array([1.0, 0.0, 0.0, 0.0])
         self.qpos[idx, 0, :3] = self.origin[idx]
         self.qpos[idx, 0, 3:] = q_level
@@ -290,7 +409,7 @@ class RigidRecoveryWorld(LoopViews):
         self.set_carrier_oscillation(idx, sc.tilt_amp_rad, sc.tilt_freq_hz, sc.tilt_phase_rad)
         self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
         self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
-        mujoco.mj_forward(self.model, self.data)
+        self._forward(idx)
         st = self._true_state()
         self.loop.reset_rows(idx, st["p_C"][idx], st["v_C"][idx], st["p_M"][idx], st["v_M"][idx], st["tilt"][idx])
 
@@ -427,10 +546,11 @@ class RigidRecoveryWorld(LoopViews):
         a, v_ref_C = self.loop.command(action)
         sensor_noise = self._advance(v_ref_C)
         st = self._true_state()
-        bad = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
-        if bad != self._bad_qacc:  # MuJoCo reset the whole model: every running episode is lost
-            self._bad_qacc = bad
-            st["p_C"] = np.full_like(st["p_C"], np.nan)
+        for sh in self.shards:
+            resets = sh.reset_warnings()
+            if resets != sh.resets:  # MuJoCo reset this shard's data: its running episodes are lost
+                sh.resets = resets
+                st["p_C"][sh.rows] = np.nan
         self.range_gap_C = self._sense_child_range(st, sensor_noise)
         res, success = self.loop.observe(
             a,
@@ -458,31 +578,30 @@ class RigidRecoveryWorld(LoopViews):
         w_gust, *sensor_noise = self.noise.take()
         f_gust_C = self.gust_C.step(w_gust[0])
         f_gust_M = self.gust_M.step(w_gust[1])
-        for _ in range(self._substeps()):
-            self._physics_step(v_ref_C, f_gust_C, f_gust_M)
+        self._physics(v_ref_C, f_gust_C, f_gust_M, self._substeps())
         self.control_steps += 1
         return sensor_noise
 
     def _physics_step(self, v_ref_C: np.ndarray, f_gust_C: np.ndarray, f_gust_M: np.ndarray) -> None:
-        """Controllers, motors, rotor wrench, drag, wake and external forces of every pair (one kernel), then mj_step.
+        """One physics step of every pair (see :meth:`_physics`)."""
+        self._physics(v_ref_C, f_gust_C, f_gust_M, 1)
+
+    def _physics(self, v_ref_C: np.ndarray, f_gust_C: np.ndarray, f_gust_M: np.ndarray, steps: int) -> None:
+        """``steps`` physics steps of every pair, the shards in parallel: per step the controllers, motors, rotor
+        wrench, drag, wake and external forces (one kernel call per shard), then ``mj_step`` and the contacts.
 
         The carrier holds ``p_ref_M`` (advanced with the deck velocity ``v_M0``), the child
-        tracks ``v_ref_C``; see :func:`skydock.sim.rigid.kernels.world_physics_step`.
+        tracks ``v_ref_C``; see :func:`skydock.sim.rigid.kernels.world_physics_step`. Held
+        inputs (N, ...) are converted once; each shard's kernel gets row views of them.
         """
         n = self.n
-        kn.world_physics_step(
-            self.qpos,
-            self.qvel,
-            self.qfrc,
-            self.physics_dt,
-            *self._kernel_M,
-            self.omega_M,
-            *self._kernel_C,
-            self.omega_C,
+        self._push()
+        self.p_ref_M = kn.rows(self.p_ref_M, n, 3)  # advanced in place by the kernel
+        held = (
             kn.rows(self.v_M0, n, 3),
             self.p_ref_M,
             kn.rows(v_ref_C, n, 3),
-            self.child_armed,
+            np.ascontiguousarray(self.child_armed, dtype=bool),
             kn.rows(f_gust_M, n, 3),
             kn.rows(self.trim_force_M, n, 3),
             kn.rows(f_gust_C, n, 3),
@@ -492,37 +611,63 @@ class RigidRecoveryWorld(LoopViews):
             self.osc_w,
             self.osc_phase_cmd,
             self.osc_t,
-            *self._kernel_geometry,
         )
-        self.ctrl_M.updates += 1
-        self.ctrl_C.updates += 1
-        mujoco.mj_step(self.model, self.data)
-        self.physics_steps += 1
-        if self.data.ncon or self.contacts.touched.any():  # contacts happen only near touchdown
-            q = self.qpos
-            self.contacts.update(
-                self.data,
-                self.qvel[:, 1, 2] - self.qvel[:, 0, 2],
-                _z_axis(q[:, 1, 3:]),
-                _z_axis(q[:, 0, 3:]),
-                self.data.eq_active[self.eq_ids].astype(bool),
-                self.physics_dt,
+        h = self.physics_dt
+        jobs = []
+        for sh in self.shards:
+            r = sh.rows
+            args = (
+                sh.qpos,
+                sh.qvel,
+                sh.qfrc,
+                h,
+                *self.ctrl_M.kernel_args(h, r),
+                *self._vehicle_M,
+                self.omega_M[r],
+                *self.ctrl_C.kernel_args(h, r),
+                *self._vehicle_C,
+                self.omega_C[r],
+                *(a[r] for a in held),
+                *self._kernel_geometry,
             )
+            jobs.append((sh, args))
+        if self._pool is None:
+            for sh, args in jobs:
+                self._run_shard(sh, args, steps)
+        else:
+            for f in [self._pool.submit(self._run_shard, sh, args, steps) for sh, args in jobs]:
+                f.result()
+        self._pull()
+        self.ctrl_M.updates += steps
+        self.ctrl_C.updates += steps
+        self.physics_steps += steps
+
+    def _run_shard(self, sh: Shard, args: tuple[Any, ...], steps: int) -> None:
+        """The physics steps of one shard (a worker thread's job: touches only the shard and its rows)."""
+        h = self.physics_dt
+        for _ in range(steps):
+            kn.world_physics_step(*args)
+            mujoco.mj_step(sh.model, sh.data)
+            if self.contacts.active(sh.index, sh.data):  # contacts happen only near touchdown
+                self.contacts.update(sh.index, sh.data, sh.qpos, sh.qvel, sh.eq_ids, h)
 
     def seat_child(self, rows: np.ndarray) -> None:
         """Place the child of ``rows`` seated on the centre of its deck, at rest relative to the carrier."""
-        mujoco.mj_forward(self.model, self.data)
+        self._forward(rows)
         R_M = quat_to_rotmat(self.qpos[rows, 0, 3:])
         deck = self.qpos[rows, 0, :3] + R_M @ self.deck_B
         self.qpos[rows, 1, :3] = deck + R_M @ np.array([0.0, 0.0, self.seat])
         self.qpos[rows, 1, 3:] = self.qpos[rows, 0, 3:]
         self.qvel[rows, 1, :3] = self.qvel[rows, 0, :3]
         self.qvel[rows, 1, 3:] = self.qvel[rows, 0, 3:]
-        mujoco.mj_forward(self.model, self.data)
+        self._forward(rows)
 
     def release(self, rows: np.ndarray) -> None:
-        """Switch the capture weld of ``rows`` off."""
-        self.data.eq_active[self.eq_ids[rows]] = 0
+        """Switch the capture weld of ``rows`` (indices or a mask) off."""
+        rows = np.asarray(rows)
+        rows = np.flatnonzero(rows) if rows.dtype == bool else rows.astype(np.int64)
+        for sh in self._shards_of(rows):
+            sh.data.eq_active[self.eq_ids[rows[self.shard_of[rows] == sh.index]]] = 0
 
     def _weld(self, rows: np.ndarray, seat: bool = False) -> None:
         """Switch the capture weld of ``rows`` on, holding their current relative pose.
@@ -530,8 +675,9 @@ class RigidRecoveryWorld(LoopViews):
         ``seat``: hold the child level at the seated height instead (its planar offset kept), as a
         latch that pulls a child touching down on one foot onto the deck.
         """
-        m, d = self.model, self.data
         for i in rows:
+            sh = self.shards[self.shard_of[i]]
+            m, d = sh.model, sh.data
             eq = self.eq_ids[i]
             if d.eq_active[eq]:
                 continue
@@ -553,4 +699,7 @@ class RigidRecoveryWorld(LoopViews):
 
     def captured(self) -> np.ndarray:
         """(N,) bool: the capture weld of each pair is on."""
-        return self.data.eq_active[self.eq_ids].astype(bool)
+        out = np.empty(self.n, dtype=bool)
+        for sh in self.shards:
+            out[sh.rows] = sh.data.eq_active[sh.eq_ids].astype(bool)
+        return out

@@ -71,6 +71,24 @@ class RigidWorldConfig:
         doc="Build the non-colliding visual geoms (hub, arms, rotor discs, legs, deck plate, marker): needed only "
         "for rendering; off they save ~40 % of mj_step with many pairs.",
     )
+    shard_pairs: int = param(
+        64,
+        unit="pairs",
+        lo=1,
+        hi=100_000,
+        doc="Pairs per MuJoCo model (shard): the world's pairs are split into consecutive shards of this size "
+        "(the last may be smaller), each stepped on its own, in parallel threads. A choice (the paper is silent): "
+        "64 gives 128 pairs two shards for two cores, and keeps a 50-mission batch in one model. The layout, and so "
+        "every result, depends on this and the number of pairs, never on the thread count.",
+    )
+    threads: int = param(
+        0,
+        unit="threads",
+        lo=0,
+        hi=1024,
+        doc="Worker threads stepping the shards (the fused kernel and mj_step release the GIL): 0 = os.cpu_count(), "
+        "1 = serial; capped at the number of shards. Results are bit-identical for any value.",
+    )
     integrator: str = param(
         "Euler",
         unit="-",
