@@ -513,13 +513,13 @@ class EpisodeConfig:
     """One terminal-recovery episode."""
 
     time_limit_s: float = param(
-        12.0,
+        20.0,
         unit="s",
         lo=0.5,
         hi=600.0,
-        doc="Time limit (truncation). The paper gives no value, but its failures are gate time-outs in which a "
-        "pause or a > 2 s hover at the gate boundary costs the episode, so the budget has a few seconds of slack "
-        "over a typical approach (median ~9 s for the teacher in MuJoCo): 12 s. `skydock sweep` shows 6-20 s.",
+        doc="Time limit of a terminal episode; docking must happen within it (the paper's failures are gate "
+        "time-outs, but it gives no value). About twice a typical approach (median ~9 s for the teacher in "
+        "MuJoCo); `skydock sweep --param time_limit_s=...` shows 6-20 s.",
     )
     tau_v_cap_s: float = param(
         2.0,
@@ -764,7 +764,7 @@ class TeacherConfig:
         hi=5.0,
         doc="Lateral relative-velocity damping: at least k_p times the largest marker latency (0.4 s), because "
         "without latency compensation the estimate lags by about that latency times the relative velocity "
-        "(tuned in MuJoCo on training seeds: 94 % success at kp 4, kd 2 vs 40 % at kd 0.2).",
+        "(tuned in MuJoCo on training seeds at kp = 4 /s: kd 2.0 best of 1.5-3.0; kd 0.2 docks under half).",
     )
     vxy_max_m_s: float = param(1.2, unit="m/s", lo=0.0, hi=20.0, doc="Lateral relative speed limit.")
     descend_radius_m: float = param(
@@ -950,6 +950,13 @@ class TrainingConfig:
         lo=1,
         hi=100_000,
         doc="Checkpoint evaluation after every this many PPO updates (and always after the warm start and the last update).",
+    )
+    bootstrap_time_limit: bool = param(
+        False,
+        unit="-",
+        doc="Bootstrap PPO's value at the episode time limit. Off: the time limit is part of the task (a time-out "
+        "is the paper's failure, docking must happen within it, and the normalised time t_n is observed), so a "
+        "time-out ends the return (Pardo et al. 2018); on, it is treated as an arbitrary cut-off.",
     )
     select: str = param(
         "final",

@@ -37,10 +37,11 @@ def test_attempts_are_labelled_and_verification_aborts_kept_apart() -> None:
     assert out["attempts"] == 3
     assert out["classes"]["class1_late_marker"] == 1
     assert out["classes"][DOCKING_CLASS] == 1
-    assert out["classes"]["other"] == 1
+    assert out["classes"]["left_region"] == 1
+    assert out["classes"]["other"] == 0
     by = {(r["trial"], r["reason"]): r["class"] for r in out["by_attempt"]}
     assert by[(0, "abort: docking not confirmed in time")] == DOCKING_CLASS
-    assert by[(1, "abort: left the terminal region")] == "other"
+    assert by[(1, "abort: left the terminal region")] == "left_region"
 
 
 def test_no_aborted_attempts() -> None:

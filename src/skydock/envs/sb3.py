@@ -1,8 +1,15 @@
 """Adapter from a batched world (terminal simulator or MuJoCo rigid world) to stable-baselines3's ``VecEnv``.
 
 An adapter, not a base class of the core: the worlds know nothing of SB3. Infos
-carry ``terminal_observation`` and ``TimeLimit.truncated`` so that PPO bootstraps the
+carry ``terminal_observation`` and ``TimeLimit.truncated`` so that PPO can bootstrap the
 value at a time-limit cut-off, plus ``outcome`` and the per-episode statistics.
+
+``bootstrap_time_limit``: whether a time-limit cut-off is reported to SB3 as a truncation (the
+value of the last state is bootstrapped, as for an arbitrary cut-off) or as the end of the
+task (no bootstrap). The recovery task's time limit is part of the task: a time-out is the
+paper's failure and the normalised time t_n is in the observation, so the training default is
+not to bootstrap (Pardo et al. 2018, "Time limits in reinforcement learning"). The worlds
+always keep ``terminated`` and ``truncated`` apart; only what SB3 is told differs.
 """
 
 from __future__ import annotations
@@ -23,10 +30,11 @@ class SB3TerminalVecEnv(VecEnv):
     (auto-reset on; the terminal simulator or :class:`~skydock.sim.rigid.world.RigidRecoveryWorld`)
     as ``num_envs`` SB3 environments."""
 
-    def __init__(self, sim: Any) -> None:
+    def __init__(self, sim: Any, bootstrap_time_limit: bool = True) -> None:
         if not sim.auto_reset:
             raise ValueError("the SB3 adapter needs a simulator with auto_reset=True")
         self.sim = sim
+        self.bootstrap_time_limit = bootstrap_time_limit
         self.render_mode = None
         super().__init__(sim.n, observation_space(), action_space())
         self._actions: np.ndarray | None = None
@@ -57,7 +65,7 @@ class SB3TerminalVecEnv(VecEnv):
             self.finished.append(ep)
             infos[i] = {
                 "terminal_observation": res.final_obs[i].copy(),
-                "TimeLimit.truncated": bool(res.truncated[i] and not res.terminated[i]),
+                "TimeLimit.truncated": bool(self.bootstrap_time_limit and res.truncated[i] and not res.terminated[i]),
                 "outcome": Outcome(int(res.outcome[i])).label,
                 "episode_stats": ep,
             }

@@ -92,11 +92,19 @@ TRAINING_SECTIONS = (
 )
 
 
+# Keys inside those sections that do not change results (execution only).
+DIGEST_EXCLUDED = ("rigid_world.threads",)
+
+
 def training_config_digest(cfg: SkydockConfig) -> str:
     """Digest of the :data:`TRAINING_SECTIONS` of the config: equal digests, same training problem."""
+    from skydock.config_base import iter_params
+
     h = hashlib.sha256()
     for name in TRAINING_SECTIONS:
-        h.update(f"[{name}]\n{to_toml(getattr(cfg, name))}".encode())
+        for key, _f, value in iter_params(getattr(cfg, name), f"{name}."):
+            if key not in DIGEST_EXCLUDED:
+                h.update(f"{key}={value!r}\n".encode())
     return h.hexdigest()[:16]
 
 
@@ -259,7 +267,7 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
     trainer = _Trainer(cfg, out_dir, progress)
     d0 = difficulty_at(0, ppo.updates, cfg.curriculum)
     sim = make_world(tc.world, ppo.n_envs, cfg, tc.seed, SEED_SPACE_TRAIN, d0, auto_reset=True)
-    venv = SB3WorldVecEnv(sim)
+    venv = SB3WorldVecEnv(sim, bootstrap_time_limit=tc.bootstrap_time_limit)
     trainer.venv = venv
     venv.seed(tc.seed)
     norm_seed = int(np.random.SeedSequence([tc.seed, 9002]).generate_state(1)[0])

@@ -243,7 +243,7 @@ class MissionConfig:
         0.4, unit="m/s", lo=0.05, hi=5.0, doc="... and the relative speed (RTK + broadcast) is below this."
     )
     terminal_timeout_s: float = param(
-        12.0,
+        20.0,
         unit="s",
         lo=1.0,
         hi=300.0,
