@@ -105,13 +105,13 @@ class MissionWorld(RigidRecoveryWorld):
         if idx.shape[0] != self.n:
             raise ValueError("missions start together: reset all rows")
         n, cfg, m = self.n, self.cfg, self.mission
-        sc = sample_scenarios(self.rng, n, cfg, 1.0)  # wake gain, gust levels, steady wind (trim tilt)
-        g = 9.80665
+        # wake gain, gust levels, steady wind (trim tilt) and the child's response time constant per mission;
+        # the carrier's 2-5 Hz attitude wobble is a terminal-episode model and is not flown through a mission
+        sc = sample_scenarios(self.rng, n, cfg, 1.0)
         self.k_dw[:] = sc.k_dw_n
         self.v_M0[:] = 0.0
-        trim = np.tan(sc.tilt_static_rad) * self.pM.mass_kg * g
-        self.trim_force_M[:, 0] = trim[:, 1]
-        self.trim_force_M[:, 1] = -trim[:, 0]
+        self.set_carrier_trim(idx, sc.tilt_static_rad)
+        self.set_child_response(idx, sc.tau_s)
         self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
         self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
         self.contacts.reset(idx)
