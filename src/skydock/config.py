@@ -945,7 +945,7 @@ class TrainingConfig:
         "(own seed space, not the held-out set; the paper evaluates checkpoints but gives no count).",
     )
     checkpoint_every: int = param(
-        2,
+        4,
         unit="updates",
         lo=1,
         hi=100_000,
@@ -1062,6 +1062,20 @@ _CROSS_CHECKS: tuple[tuple[str, str], ...] = (
     ("initial.time_constant_min_s", "initial.time_constant_max_s"),
 )
 
+# The gate's contact limits must lie inside the capture envelope, or it could authorise an unsafe contact.
+_STRICTLY_INSIDE: tuple[tuple[str, str], ...] = (
+    ("autonomy.gate.contact_radius_m", "success.planar_radius_max_m"),
+    ("autonomy.gate.contact_vxy_max_m_s", "success.planar_speed_max_m_s"),
+    ("autonomy.gate.descent_speed_max_m_s", "success.vertical_speed_max_m_s"),
+)
+
+# The failure classes' touchdown limits are the capture envelope's.
+_FAILURE_LIMITS: tuple[tuple[str, str], ...] = (
+    ("evaluation.failure_classes.touchdown_vz_m_s", "success.vertical_speed_max_m_s"),
+    ("evaluation.failure_classes.touchdown_r_m", "success.planar_radius_max_m"),
+    ("evaluation.failure_classes.touchdown_vxy_m_s", "success.planar_speed_max_m_s"),
+)
+
 # The rigid-body world describes the same vehicles in detail: its values must agree.
 _SAME_VALUE: tuple[tuple[str, str], ...] = (
     ("vehicles.carrier_mass_kg", "rigid.carrier.mass_kg"),
@@ -1077,12 +1091,18 @@ def validate(cfg: SkydockConfig) -> None:
         lo_v, hi_v = get_value(cfg, lo_key), get_value(cfg, hi_key)
         if lo_v > hi_v:
             raise ConfigError(f"{lo_key} = {lo_v!r} must not exceed {hi_key} = {hi_v!r}")
-    for a_key, b_key in _SAME_VALUE:
-        a_v, b_v = get_value(cfg, a_key), get_value(cfg, b_key)
-        if abs(a_v - b_v) > 1e-9 * max(1.0, abs(a_v)):
-            raise ConfigError(f"{a_key} = {a_v!r} must equal {b_key} = {b_v!r} (the same vehicle); set both")
-    # 50 ms / 4 ms = 12.5 is the paper's own pair: worlds with a physics step schedule
-    # control at the first physics step at or after each control instant (12 or 13 steps).
+    for in_key, env_key in _STRICTLY_INSIDE:
+        in_v, env_v = get_value(cfg, in_key), get_value(cfg, env_key)
+        if not in_v < env_v:
+            raise ConfigError(
+                f"{in_key} = {in_v!r} must be below {env_key} = {env_v!r} (the gate must not authorise a contact "
+                "outside the capture envelope)"
+            )
+    for keys, why in ((_SAME_VALUE, "the same vehicle"), (_FAILURE_LIMITS, "the capture envelope")):
+        for a_key, b_key in keys:
+            a_v, b_v = get_value(cfg, a_key), get_value(cfg, b_key)
+            if abs(a_v - b_v) > 1e-9 * max(1.0, abs(a_v)):
+                raise ConfigError(f"{a_key} = {a_v!r} must equal {b_key} = {b_v!r} ({why}); set both")
 
 
 def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:

@@ -7,9 +7,10 @@
 3. evaluate, on the same held-out episodes in ``evaluation.world``: the teacher, the warm
    start alone (``bc``), PPO at the paper's budget (``ppo``), PPO at the longer shipped
    budget (``ppo_long``) and the tuned PD, with McNemar tests PPO vs BC and PPO vs PD;
-4. the same controllers with skydock's latency-compensated estimator on the first
-   ``compensated_episodes`` of those episodes (``OUT/compensated/``), reported beside the
-   paper's configuration, not instead of it;
+4. the same controllers with skydock's latency-compensated estimator on the first batch of
+   those episodes (``compensated_episodes`` of them: the main evaluation runs in batches of
+   that size, so they are exactly the same episodes), paired (McNemar) with the paper's
+   configuration and reported beside it, not instead of it (``OUT/compensated/``);
 5. fly ``mission_trials`` randomised full missions per outdoor condition (near,
    translating) in the MuJoCo world with the trained policy into ``OUT/missions/``
    (ULog files, the outdoor table computed from them, invariants checked);
@@ -25,6 +26,8 @@ import json
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from skydock.config import SkydockConfig, to_toml, with_overrides
 from skydock.controllers.base import Controller
@@ -80,23 +83,53 @@ def _tuning_section(tuning: dict[str, Any] | None, ppo_episodes: int | None) -> 
     )
 
 
-def _compensated_section(comp: dict[str, Any], main: dict[str, Any]) -> str:
+def _compensated_comparison(
+    comp: dict[str, Any], comp_tables: dict[str, Any], main_tables: dict[str, Any]
+) -> dict[str, Any]:
+    """Per controller: success in the paper's configuration and with the compensated estimator on the
+    same episodes (the main campaign's first batch), with McNemar's exact test."""
+    from skydock.evaluation.metrics import paired_comparison
+
+    n = int(comp["episodes"])
+    out: dict[str, Any] = {}
+    for name, t in comp_tables.items():
+        base = {k: v[:n] for k, v in main_tables[name].columns.items()}
+        if not np.array_equal(base["initial_radius_m"], t["initial_radius_m"]):
+            raise RuntimeError(f"{name}: the compensated campaign did not run the main campaign's first episodes")
+        pair = paired_comparison("compensated", t, "paper", base)
+        m = comp["controllers"][name]
+        out[name] = {
+            "episodes": n,
+            "paper_success_rate": float(np.mean(np.asarray(base["outcome"]) == 1)),
+            "compensated_success_rate": m["success_rate"],
+            "compensated_ci95": m["success_ci95"],
+            "compensated_unsafe_contacts": m["unsafe_contacts"],
+            "mcnemar_exact_p": pair["mcnemar_exact_p"],
+            "compensated_only": pair["a_only_success"],
+            "paper_only": pair["b_only_success"],
+        }
+    return out
+
+
+def _compensated_section(rows: dict[str, Any]) -> str:
     """Markdown: each controller in the paper's configuration and with the compensated estimator."""
+    n = next(iter(rows.values()))["episodes"] if rows else 0
     lines = [
         f"skydock's improvement, not the paper's configuration: marker detections compared with the RTK estimate "
         f"at their capture time (`autonomy.estimator.latency_compensation = true`). The same controllers on the "
-        f"first {comp['episodes']} held-out episodes (`compensated/`); the policies were trained without it.",
+        f"same {n} held-out episodes (the main campaign's first batch; `compensated/`); the policies were "
+        "trained without it.",
         "",
-        "| controller | paper's configuration | compensated estimator | unsafe contacts (compensated) |",
-        "|---|---|---|---|",
+        "| controller | paper's configuration | compensated estimator | only compensated / only paper | McNemar p "
+        "| unsafe contacts (compensated) |",
+        "|---|---|---|---|---|---|",
     ]
-    for name, m in comp["controllers"].items():
-        base = main["controllers"].get(name)
-        lo, hi = m["success_ci95"]
-        base_s = "n/a" if base is None else f"{100 * base['success_rate']:.2f} %"
+    for name, r in rows.items():
+        lo, hi = r["compensated_ci95"]
         lines.append(
-            f"| {name} | {base_s} | {100 * m['success_rate']:.2f} % [{100 * lo:.2f}, {100 * hi:.2f}] | "
-            f"{m['unsafe_contacts']} |"
+            f"| {name} | {100 * r['paper_success_rate']:.2f} % | {100 * r['compensated_success_rate']:.2f} % "
+            f"[{100 * lo:.2f}, {100 * hi:.2f}] | {r['compensated_only']} / {r['paper_only']} | "
+            f"{r['mcnemar_exact_p']:.3g} | {r['compensated_unsafe_contacts']} |"
         )
     return "\n".join(lines)
 
@@ -115,12 +148,14 @@ def reproduce(
     """Run the whole job into the prepared folder ``out``; returns summary lines."""
     from skydock.commands.evaluate import run_evaluation
     from skydock.controllers.policy import shipped_policy_path
+    from skydock.evaluation.campaign import DEFAULT_BATCH
     from skydock.evaluation.report import (
         FIG_CHECKPOINT_SUCCESS,
         FIG_TRAINING_REWARD,
         plot_checkpoint_success,
         plot_training_reward,
     )
+    from skydock.learning.train import training_config_digest
     from skydock.learning.tune_pd import pd_config_from_file, tune_pd
 
     t0 = time.perf_counter()
@@ -148,10 +183,17 @@ def reproduce(
     if bc_path.is_file():
         learned["bc"] = load_policy(bc_path, name="bc")
         paths["bc"] = bc_path
+    # PPO at the longer shipped budget, only if it was trained on this run's training problem
     long_path = shipped_policy_path("ppo_long")
+    long_note = "not evaluated: no shipped ppo_long.npz"
     if long_path.is_file():
-        learned["ppo_long"] = load_policy(long_path, name="ppo_long")
-        paths["ppo_long"] = long_path
+        long_policy = load_policy(long_path, name="ppo_long")
+        if long_policy.meta.get("provenance", {}).get("training_config_digest") == training_config_digest(cfg):
+            learned["ppo_long"] = long_policy
+            paths["ppo_long"] = long_path
+            long_note = f"the shipped {long_path.name}"
+        else:
+            long_note = f"not evaluated: the shipped {long_path.name} was trained on another configuration"
     t_train = time.perf_counter() - t0
 
     tuning: dict[str, Any] | None = None
@@ -173,7 +215,10 @@ def reproduce(
     if train_metrics is not None:
         ppo_episodes = int(train_metrics["train_episodes"] + train_metrics["warm_start"]["episodes"])
     sections = [
-        ("Training (warm start + PPO)", _training_section(train_metrics, rows)),
+        (
+            "Training (warm start + PPO)",
+            _training_section(train_metrics, rows) + f"\n- PPO at a longer budget: {long_note}",
+        ),
         ("PD baseline tuning", _tuning_section(tuning, ppo_episodes)),
     ]
     missions: dict[str, Any] = {}
@@ -205,13 +250,18 @@ def reproduce(
     controllers.update({k: learned[k] for k in ("bc", "ppo", "ppo_long") if k in learned})
     controllers["pd"] = PDController(eval_cfg.autonomy)
     comp_metrics: dict[str, Any] | None = None
+    comp_tables: dict[str, Any] = {}
+    main_tables: dict[str, Any] = {}
+    batch = min(compensated_episodes, n_eval) if compensated_episodes > 0 else DEFAULT_BATCH
     if compensated_episodes > 0:
         comp_cfg = with_overrides(eval_cfg, {"autonomy.estimator.latency_compensation": True})
         comp_metrics = run_evaluation(
             comp_cfg,
             controllers,
             out / "compensated",
-            episodes=min(compensated_episodes, n_eval),
+            episodes=batch,
+            batch=batch,
+            tables_out=comp_tables,
             seed=ev.seed,
             difficulty=ev.difficulty,
             force=True,
@@ -231,6 +281,8 @@ def reproduce(
         seed=ev.seed,
         difficulty=ev.difficulty,
         force=True,  # the folder was prepared (and checked) by the command
+        batch=batch,
+        tables_out=main_tables,
         policy_path=policy_path,
         world=ev.world,
         extra_sections=sections,
@@ -241,17 +293,11 @@ def reproduce(
     if comp_metrics is not None:
         from skydock.evaluation.report import PAPER_TARGETS, write_report
 
+        comparison = _compensated_comparison(comp_metrics, comp_tables, main_tables)
         sections.append(
-            (
-                "skydock's compensated estimator (beside the paper's configuration)",
-                _compensated_section(comp_metrics, metrics),
-            )
+            ("skydock's compensated estimator (beside the paper's configuration)", _compensated_section(comparison))
         )
-        metrics["compensated"] = {
-            "episodes": comp_metrics["episodes"],
-            "success_rate": {n: m["success_rate"] for n, m in comp_metrics["controllers"].items()},
-            "unsafe_contacts": {n: m["unsafe_contacts"] for n, m in comp_metrics["controllers"].items()},
-        }
+        metrics["compensated"] = comparison
         write_report(out, metrics, PAPER_TARGETS, sections)
         write_json_atomic(out / "metrics.json", metrics)
     total = time.perf_counter() - t0
@@ -269,9 +315,7 @@ def reproduce(
         "policy": str(policy_path),
         "pd_gains": dataclasses.asdict(eval_cfg.autonomy.pd),
         "world": {"training": cfg.training.world, "tuning": cfg.tuning.world, "evaluation": ev.world},
-        "compensated": None
-        if comp_metrics is None
-        else {n: m["success_rate"] for n, m in comp_metrics["controllers"].items()},
+        "compensated": metrics.get("compensated"),
         "missions": {
             k: {f: m[f] for f in ("trials", "successes", "success_rate", "success_ci95", "invariants_ok")}
             for k, m in missions.items()

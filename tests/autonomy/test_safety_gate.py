@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from skydock.autonomy.safety_gate import CONDITION_NAMES, SafetyGate, gate_conditions, supervise_vertical
+from skydock.autonomy.safety_gate import CONDITION_NAMES, SafetyGate, gate_conditions, vertical_floor
 from skydock.config import GateConfig
 
 DT = 0.05
@@ -18,6 +18,18 @@ ALL_TRUE = (True, True, True, True)
 
 # Paper, "Safety gate control" (written here independently of the config)
 R_GATE, TAU_MAX, TILT_MAX_DEG, VZ_MAX, VXY_MAX, DWELL = 0.20, 0.60, 8.0, 0.35, 0.30, 0.3
+
+
+def supervise_vertical(
+    cmd: np.ndarray, gap: np.ndarray, auth: np.ndarray, cfg: GateConfig, hold_height_m: np.ndarray | None = None
+) -> np.ndarray:
+    """The gate's supervision (SafetyGate.supervise) of a child that moves exactly at the allowed minimum
+    vertical speed, so the governor adds nothing: the command limit alone."""
+    gate = SafetyGate(cmd.shape[0], cfg, DT)
+    gate.authorized[:] = auth
+    gate.hold_height_m[:] = cfg.gate_height_m + cfg.hold_margin_m if hold_height_m is None else hold_height_m
+    meas = vertical_floor(gap, gate.authorized, cfg, gate.hold_height_m)
+    return gate.supervise(cmd, gap, meas)
 
 
 def reference_authorized(all_ok: list[bool], dwell_s: float, dt_s: float) -> list[bool]:
@@ -428,6 +440,8 @@ def test_governor_bounds_the_touchdown_speed_under_maximum_wake(
     gate = SafetyGate(1, GateConfig(), DT)
     gate.authorized[:] = True
     v_td = _first_order_touchdown(gate, cmds, tau, gust_n, gap0, v0, noise)
+    if max(cmds) <= -0.2:  # the policy always asks for at least the limit: the gate must let it land
+        assert v_td is not None
     if v_td is not None:
         assert abs(v_td) < 0.35
 

@@ -269,8 +269,9 @@ def test_sweep_csv_has_one_row_per_param_value_controller(tiny: Any) -> None:
 def test_unsafe_contacts_from_the_column_or_crashes() -> None:
     outcome = np.array([int(Outcome.SUCCESS), int(Outcome.CRASH), int(Outcome.CRASH), int(Outcome.GATE_TIMEOUT)])
     assert unsafe_contacts({"outcome": outcome}) == (2, UNSAFE_FROM_CRASH)
-    column = np.array([0.0, 1.0, 0.0, np.nan])
-    assert unsafe_contacts({"outcome": outcome, "unsafe_contact": column}) == (1, UNSAFE_FROM_COLUMN)
+    # the column adds a docked episode whose first contact was hard (MuJoCo); crashes always count
+    column = np.array([1.0, 1.0, 0.0, np.nan])
+    assert unsafe_contacts({"outcome": outcome, "unsafe_contact": column}) == (3, UNSAFE_FROM_COLUMN)
 
 
 def test_bad_episodes_and_controllers(base: SkydockConfig) -> None:

@@ -9,7 +9,8 @@ Four conditions are evaluated every navigation step:
 
 Descent is authorised only after all four have held continuously for ``dwell_s``. Any
 failure withdraws authorisation at once (and restarts the dwell): the child then holds
-its height until all recover (an active hold, see :func:`supervise_vertical`). A closed
+its height until all recover (an active hold, see :func:`vertical_floor` and
+:meth:`SafetyGate.supervise`). A closed
 gate holds the child ``hold_margin_m`` above ``gate_height_m``; above that the child may
 descend, but not past it.
 
@@ -143,6 +144,8 @@ class SafetyGate:
         c = self.cfg
         floor = vertical_floor(gap_hat_m, self.authorized, c, self.hold_height_m)
         excess = floor - v_rel_z_meas_m_s  # > 0: sinking faster than allowed
+        # The integral term is a disturbance estimate (the sink the wake and gusts cause), so it is kept when
+        # the floor changes (gate opening or closing): the new floor is then met at once.
         self.governor_m_s = np.clip(
             self.governor_m_s + c.speed_governor_ki_1_s * excess * self.dt, 0.0, c.speed_governor_max_m_s
         )
@@ -166,26 +169,3 @@ def vertical_floor(
     above = gap_hat_m - hold
     closed = np.where(above >= 0.0, -cfg.approach_gain_1_s * above, -cfg.hold_gain_1_s * above)
     return np.where(authorized, -cfg.descent_speed_max_m_s, closed)
-
-
-def supervise_vertical(
-    v_rel_z_cmd_m_s: np.ndarray,
-    gap_hat_m: np.ndarray,
-    authorized: np.ndarray,
-    cfg: GateConfig,
-    hold_height_m: np.ndarray | None = None,
-) -> np.ndarray:
-    """Apply the gate to the commanded relative vertical velocity (m/s, up positive).
-
-    Without authorisation the child holds a height: ``hold_height_m`` per row (see
-    :attr:`SafetyGate.hold_height_m`: the gate height plus ``hold_margin``, or the height at
-    which authorisation was withdrawn below the gate height), the gate height plus
-    ``hold_margin`` if not given.
-    The vertical command is raised to at least ``approach_gain * (hold - gap)`` above the hold
-    height, which limits descent so the child settles there without crossing it, and to
-    ``hold_gain * (hold - gap)`` below it: a disturbance that pushes the child down is
-    corrected by climbing back (an active height hold, not just a zero-velocity command).
-    Authorised commands are limited to ``descent_speed_max_m_s`` of descent. This is the
-    command limit alone, without the governor on the measured speed (:meth:`SafetyGate.supervise`).
-    """
-    return np.maximum(v_rel_z_cmd_m_s, vertical_floor(gap_hat_m, authorized, cfg, hold_height_m))

@@ -187,11 +187,13 @@ def run_evaluation(
     policy_paths: Mapping[str, str | Path] | None = None,
     pd_gains_source: str | None = None,
     progress: bool = False,
+    tables_out: dict[str, EpisodeTable] | None = None,
 ) -> dict[str, Any]:
     """Evaluate in the held-out seed space and write the run folder; returns the metrics dict.
 
     ``policy_paths``: the file of each learned controller by name (recorded with its digest);
     ``policy_path`` is the ``ppo`` one. ``pd_gains_source`` says where the PD's gains came from.
+    ``tables_out``: filled with each controller's episode table.
     """
     if world not in WORLDS:
         raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
@@ -216,6 +218,8 @@ def run_evaluation(
         world=world,
         progress=progress,
     )
+    if tables_out is not None:
+        tables_out.update(tables)
     fc = failure_class_config(cfg)
     labels = {name: label_failures(t, fc) for name, t in tables.items()}
     policy = None
@@ -228,9 +232,7 @@ def run_evaluation(
         paths.setdefault("ppo", policy_path)
     metrics["policies"] = {n: {"path": str(Path(f)), "sha256": _sha256(Path(f))} for n, f in paths.items()}
     if "pd" in tables:
-        from dataclasses import asdict
-
-        metrics["pd_gains"] = {"source": pd_gains_source or "config", "gains": asdict(cfg.autonomy.pd)}
+        metrics["pd_gains"] = pd_gains_record(cfg, pd_gains_source or "config")
     write_text_atomic(out / "episodes.csv", episodes_csv(tables, labels))
     if figures:
         plot_heldout_comparison(metrics, tables, out / FIG_HELDOUT)
@@ -243,17 +245,23 @@ def run_evaluation(
     return metrics
 
 
-def resolve_pd_gains(cfg: SkydockConfig, pd_gains: str | None) -> tuple[SkydockConfig, str]:
-    """The config with the PD gains to evaluate, and where they came from.
+def resolve_pd_gains(
+    cfg: SkydockConfig, names: Sequence[str], pd_gains: str | None
+) -> tuple[SkydockConfig, str | None]:
+    """The config with the PD gains to evaluate, and where they came from (None without a ``pd`` controller).
 
     ``pd_gains`` (a ``pd_gains.toml`` / ``pd_tuning.json`` file) wins; else gains the user set in the
     config are kept ("config gains"); else, where the config holds the built-in untuned defaults, the
-    shipped tuned gains are used.
+    shipped tuned gains are used. ``pd_gains`` without ``pd`` in ``names`` is an error.
     """
     from skydock.config import PDConfig
     from skydock.controllers.policy import shipped_pd_gains_path
     from skydock.learning.tune_pd import pd_config_from_file
 
+    if "pd" not in names:
+        if pd_gains is not None:
+            raise SkydockError("--pd-gains is only used by the pd controller, which is not in --controllers")
+        return cfg, None
     if pd_gains is not None:
         return pd_config_from_file(Path(pd_gains), cfg), f"tuned gains from {pd_gains}"
     if cfg.autonomy.pd != PDConfig():
@@ -262,6 +270,13 @@ def resolve_pd_gains(cfg: SkydockConfig, pd_gains: str | None) -> tuple[SkydockC
     if shipped.is_file():
         return pd_config_from_file(shipped, cfg), f"shipped tuned gains ({shipped.name})"
     return cfg, "config gains (built-in defaults, untuned)"
+
+
+def pd_gains_record(cfg: SkydockConfig, source: str | None) -> dict[str, Any] | None:
+    """The ``metrics.json`` entry for the PD's gains and their source (None without a PD)."""
+    from dataclasses import asdict
+
+    return None if source is None else {"source": source, "gains": asdict(cfg.autonomy.pd)}
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -274,12 +289,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         if path is not None and name not in names:
             flag = {"ppo": "--policy", "bc": "--bc-policy", "ppo_long": "--long-policy"}[name]
             raise SkydockError(f"{flag} is only used by the {name} controller, which is not in --controllers")
-    cfg = load_config(args.config, args.overrides)
-    pd_source = None
-    if "pd" in names:
-        cfg, pd_source = resolve_pd_gains(cfg, args.pd_gains)
-    elif args.pd_gains is not None:
-        raise SkydockError("--pd-gains is only used by the pd controller, which is not in --controllers")
+    cfg, pd_source = resolve_pd_gains(load_config(args.config, args.overrides), names, args.pd_gains)
     episodes = cfg.evaluation.episodes if args.episodes is None else args.episodes
     seed = cfg.evaluation.seed if args.seed is None else args.seed
     difficulty = cfg.evaluation.difficulty if args.difficulty is None else args.difficulty

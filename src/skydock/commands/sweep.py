@@ -80,9 +80,9 @@ def run_sweep_to_dir(
         figures[spec["param"]] = figure_name(spec["param"])
         plot_parameter(metrics, spec, out / figures[spec["param"]])
     if pd_gains_source is not None:
-        from dataclasses import asdict
+        from skydock.commands.evaluate import pd_gains_record
 
-        metrics["pd_gains"] = {"source": pd_gains_source, "gains": asdict(cfg.autonomy.pd)}
+        metrics["pd_gains"] = pd_gains_record(cfg, pd_gains_source)
     metrics["files"] = {
         "config": "config.toml",
         "csv": "sweep.csv",
@@ -101,14 +101,10 @@ def _sweep(args: argparse.Namespace) -> int:
         raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
     if (Path(args.out) / "metrics.json").exists() and not args.force:
         prepare_run_dir(args.out, force=False)  # its one-line error, before the config builds (seconds)
-    cfg = load_config(args.config, args.overrides)
-    pd_source = None
-    if "pd" in names:
-        from skydock.commands.evaluate import resolve_pd_gains
+    from skydock.commands.evaluate import resolve_pd_gains
 
-        cfg, pd_source = resolve_pd_gains(cfg, args.pd_gains)  # the shipped tuned gains unless gains are given
-    elif args.pd_gains is not None:
-        raise SkydockError("--pd-gains is only used by the pd controller, which is not in --controllers")
+    # the shipped tuned PD gains unless gains are given
+    cfg, pd_source = resolve_pd_gains(load_config(args.config, args.overrides), names, args.pd_gains)
     seed = cfg.evaluation.seed if args.seed is None else args.seed
     if seed < 0:
         raise SkydockError(f"--seed must be at least 0, got {seed}")

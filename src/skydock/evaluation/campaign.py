@@ -38,6 +38,7 @@ import numpy as np
 from skydock.autonomy.observation import S_V, TAU_V
 from skydock.config import SkydockConfig
 from skydock.controllers.base import Controller
+from skydock.evaluation.metrics import unsafe_contact_flags
 from skydock.rng import SEED_SPACE_EVAL
 from skydock.sim.outcomes import Outcome
 from skydock.sim.terminal import EPISODE_FIELDS, TerminalRecoverySim
@@ -228,7 +229,7 @@ def evaluate_controllers(
             columns = {k: np.concatenate([p[k] for p in parts]) for k in keys}
             columns["outcome"] = columns["outcome"].astype(np.int64)
             columns["episode"] = np.arange(int(episodes), dtype=np.int64)
-            columns["unsafe_contact"] = unsafe_contacts(columns)
+            columns["unsafe_contact"] = unsafe_contact_flags(columns).astype(np.float64)
             meta = {
                 "seed": int(seed),
                 "seed_space": int(seed_space),
@@ -248,22 +249,6 @@ def evaluate_controllers(
             bar.close()
     check_common_episodes(tables)
     return tables
-
-
-def unsafe_contacts(columns: Mapping[str, np.ndarray]) -> np.ndarray:
-    """(N,) 0/1 per episode: an unsafe contact with the deck.
-
-    A touchdown outside the capture envelope (outcome ``crash``: too fast, off-centre or
-    sliding), or, in a world that reports contacts (the rigid-body world), a first foot contact
-    faster than the envelope's vertical speed or a tip-over after touching, even when the
-    episode ended otherwise.
-    """
-    outcome = np.asarray(columns["outcome"]).astype(np.int64)
-    unsafe = outcome == int(Outcome.CRASH)
-    for name in ("unsafe_contact", "contact_hard", "contact_tip_over"):
-        if name in columns:
-            unsafe |= np.nan_to_num(np.asarray(columns[name], dtype=float)) > 0.5
-    return unsafe.astype(np.float64)
 
 
 def check_common_episodes(tables: Mapping[str, Mapping[str, np.ndarray]]) -> None:

@@ -7,7 +7,8 @@ recovery loop (:data:`skydock.sim.recovery_loop.EPISODE_FIELDS`):
 
 ``hard_touchdown``
     a touchdown on the deck (outcome ``crash``) faster than ``touchdown_vz_m_s`` (the capture
-    envelope's 0.35 m/s): an unsafe contact.
+    envelope's 0.35 m/s; in MuJoCo the relative speed at the first foot contact where the table
+    has it): an unsafe contact.
 ``offset_touchdown``
     a touchdown on the deck outside the envelope laterally (r_xy above ``touchdown_r_m`` or
     v_xy above ``touchdown_vxy_m_s``): an unsafe contact.
@@ -72,7 +73,6 @@ LEFT = "left_region"
 TIME_OUT = "time_out"
 OTHER = "other"
 FAILURE_CLASSES: tuple[str, ...] = (CLASS1, CLASS2, CLASS3, VISION_LOST, HARD, OFFSET, LEFT, TIME_OUT, OTHER)
-UNSAFE_CLASSES: tuple[str, ...] = (HARD, OFFSET)
 CLASS_TITLES: dict[str, str] = {
     CLASS1: "Class 1: late marker acquisition",
     CLASS2: "Class 2: deck-tilt exceedance",
@@ -286,6 +286,9 @@ def signature_flags(table: Mapping[str, np.ndarray], cfg: FailureClassConfig) ->
     outcome = np.asarray(table["outcome"]).astype(np.int64)
     crash = outcome == int(Outcome.CRASH)
     vz = col("final_vertical_speed_m_s") if "final_vertical_speed_m_s" in table else np.zeros(n)
+    if "impact_speed_m_s" in table:  # MuJoCo: the speed at the first foot contact, not at the next control instant
+        impact = col("impact_speed_m_s")
+        vz = np.where(np.isfinite(impact), np.maximum(np.abs(vz), impact), vz)
     vxy_end = col("final_planar_speed_m_s") if "final_planar_speed_m_s" in table else np.zeros(n)
     r_end = col("planar_error_m") if "planar_error_m" in table else np.zeros(n)
     first = col("first_marker_s")

@@ -92,11 +92,27 @@ def controller_metrics(table: Mapping[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
+UNSAFE_CONTACT_FIELDS = ("unsafe_contact", "contact_hard", "contact_tip_over")
+
+
+def unsafe_contact_flags(table: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(N,) bool per episode: an unsafe contact with the deck (the one definition used everywhere).
+
+    A touchdown outside the capture envelope (outcome ``crash``: too fast, off-centre or sliding),
+    or, in a world that reports contacts (the rigid-body world), a first foot contact faster than
+    the envelope's vertical speed or a tip-over after touching, even when the episode ended
+    otherwise; also any episode already flagged in an ``unsafe_contact`` column.
+    """
+    unsafe = np.asarray(table["outcome"]).astype(np.int64) == int(Outcome.CRASH)
+    for name in UNSAFE_CONTACT_FIELDS:
+        if name in table:
+            unsafe = unsafe | (np.nan_to_num(np.asarray(table[name], dtype=float)) > 0.5)
+    return unsafe
+
+
 def _unsafe_contacts(table: Mapping[str, np.ndarray], outcome: np.ndarray) -> int:
-    """Episodes with an unsafe contact (the ``unsafe_contact`` column, else the crashes)."""
-    if "unsafe_contact" in table:
-        return int(np.count_nonzero(np.nan_to_num(np.asarray(table["unsafe_contact"], dtype=float)) > 0.5))
-    return int(np.count_nonzero(outcome == int(Outcome.CRASH)))
+    """Episodes with an unsafe contact (:func:`unsafe_contact_flags`)."""
+    return int(np.count_nonzero(unsafe_contact_flags(table)))
 
 
 CONTACT_FIELDS = {"hard_contact": "contact_hard", "tip_over": "contact_tip_over", "bounce_off": "contact_bounce"}

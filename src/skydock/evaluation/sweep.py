@@ -291,10 +291,12 @@ def build_grid(param_args: Sequence[str], cfg: SkydockConfig) -> list[SweepParam
 
 
 def unsafe_contacts(table: Mapping[str, np.ndarray]) -> tuple[int, str]:
-    """Episodes with an unsafe contact, and where the count comes from."""
-    if UNSAFE_COLUMN in table:
-        return int(np.count_nonzero(np.asarray(table[UNSAFE_COLUMN], dtype=float) == 1.0)), UNSAFE_FROM_COLUMN
-    return int(np.count_nonzero(np.asarray(table["outcome"]).astype(np.int64) == int(Outcome.CRASH))), UNSAFE_FROM_CRASH
+    """Episodes with an unsafe contact (:func:`skydock.evaluation.metrics.unsafe_contact_flags`), and where
+    the count comes from."""
+    from skydock.evaluation.metrics import unsafe_contact_flags
+
+    source = UNSAFE_FROM_COLUMN if UNSAFE_COLUMN in table else UNSAFE_FROM_CRASH
+    return int(np.count_nonzero(unsafe_contact_flags(table))), source
 
 
 def episode_digest(table: Mapping[str, np.ndarray]) -> str:

@@ -22,9 +22,10 @@ def export_actor(policy: Any, meta: dict[str, Any] | None = None) -> MLPPolicy:
         (m.weight.detach().cpu().numpy().T.astype(np.float32), m.bias.detach().cpu().numpy().astype(np.float32))
         for m in layers
     ]
-    log_std = policy.log_std.detach().cpu().numpy() if hasattr(policy, "log_std") else None
+    # copies: a numpy view of a torch parameter would follow PPO's later in-place updates
+    log_std = policy.log_std.detach().cpu().numpy().copy() if hasattr(policy, "log_std") else None
     from skydock.learning.normalization import normalizer_of
 
     norm = normalizer_of(policy)
-    mean, std = norm if norm is not None else (None, None)
+    mean, std = (norm[0].copy(), norm[1].copy()) if norm is not None else (None, None)
     return MLPPolicy(weights, activation="tanh", obs_mean=mean, obs_std=std, log_std=log_std, meta=meta or {})

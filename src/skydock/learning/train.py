@@ -92,18 +92,30 @@ TRAINING_SECTIONS = (
 )
 
 
-# Keys inside those sections that do not change results (execution only).
-DIGEST_EXCLUDED = ("rigid_world.threads",)
+# Keys inside those sections that do not define the training problem: execution only, the PD baseline's
+# gains (not used by training), and the training budget and checkpointing (recorded apart as ppo_updates),
+# so PPO at the paper's and at a longer budget share the digest when they solve the same problem.
+DIGEST_EXCLUDED_PREFIXES = (
+    "rigid_world.threads",
+    "terminal.prefetch_min_envs",
+    "autonomy.pd.",
+    "training.ppo.updates",
+    "training.checkpoint_episodes",
+    "training.checkpoint_every",
+    "training.select",
+    "training.torch_threads",
+)
 
 
 def training_config_digest(cfg: SkydockConfig) -> str:
-    """Digest of the :data:`TRAINING_SECTIONS` of the config: equal digests, same training problem."""
+    """Digest of the :data:`TRAINING_SECTIONS` of the config (less :data:`DIGEST_EXCLUDED_PREFIXES`):
+    equal digests, same training problem."""
     from skydock.config_base import iter_params
 
     h = hashlib.sha256()
     for name in TRAINING_SECTIONS:
         for key, _f, value in iter_params(getattr(cfg, name), f"{name}."):
-            if key not in DIGEST_EXCLUDED:
+            if not key.startswith(DIGEST_EXCLUDED_PREFIXES):
                 h.update(f"{key}={value!r}\n".encode())
     return h.hexdigest()[:16]
 

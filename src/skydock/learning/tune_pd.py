@@ -114,12 +114,20 @@ def pd_config_from_file(path: Path, cfg: SkydockConfig) -> SkydockConfig:
     from skydock.config import with_overrides
     from skydock.errors import InputFileError
 
+    if not path.is_file():
+        raise InputFileError(f"PD gains file {path} does not exist or is not a regular file")
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputFileError(f"cannot read PD gains file {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InputFileError(f"PD gains file {path} is not UTF-8 text") from None
     try:
         gains = json.loads(text)["gains"] if path.suffix == ".json" else tomllib.loads(text)["autonomy"]["pd"]
     except (ValueError, KeyError, TypeError, tomllib.TOMLDecodeError):
         raise InputFileError(f"PD gains file {path} has no [autonomy.pd] table / 'gains' entry") from None
+    if not isinstance(gains, dict):
+        raise InputFileError(
+            f"PD gains file {path}: the gains must be a table of key = value, got {type(gains).__name__}"
+        )
     return with_overrides(cfg, {f"autonomy.pd.{k}": v for k, v in gains.items()})
