@@ -195,7 +195,8 @@ class MarkerConfig:
         hi=1.0,
         paper=SEC_SIM,
         doc="Random walk of the marker x-y bias in the paper's unit (0.5 cm/s): each control step the bias "
-        "moves by N(0, (sigma dt)^2) per axis.",
+        "moves by N(0, (sigma dt)^2) per axis, so after T seconds its std is sigma sqrt(T dt), which depends on "
+        "the control period (the paper's 20 Hz; 0.35 cm after 10 s).",
     )
     bias_walk_sigma_m_sqrt_s: float = param(
         0.0,
@@ -848,7 +849,9 @@ class TerminalSimConfig:
         False,
         unit="-",
         paper=SEC_GATE,
-        doc="Apply the 85/15 lateral blend (the paper uses it in the rigid-body transfer, not in training).",
+        doc="Apply the 85/15 lateral blend in the surrogate. The paper uses it in its rigid-body (MuJoCo) "
+        "implementation, where skydock applies it in training and evaluation alike (rigid_world.use_blend); the "
+        "surrogate's first-order response needs no stabilising servo.",
     )
     prefetch_min_envs: int = param(
         1024,

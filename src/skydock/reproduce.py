@@ -34,7 +34,7 @@ from skydock.controllers.base import Controller
 from skydock.controllers.pd import PDController
 from skydock.controllers.policy import MLPPolicy, load_policy
 from skydock.controllers.teacher import TeacherController
-from skydock.errors import InputFileError, SkydockError
+from skydock.errors import SkydockError
 from skydock.runio import write_json_atomic, write_text_atomic
 
 
@@ -159,6 +159,10 @@ def reproduce(
     from skydock.learning.tune_pd import pd_config_from_file, tune_pd
 
     t0 = time.perf_counter()
+    # inputs are checked before minutes of training: a bad file is one error line at once
+    given_pd_cfg = None if pd_gains_path is None else pd_config_from_file(pd_gains_path, cfg)
+    if policy_path is not None:
+        load_policy(policy_path, name="ppo")
     write_text_atomic(out / "config.toml", to_toml(cfg))
     train_metrics: dict[str, Any] | None = None
     rows: list[dict[str, Any]] | None = None
@@ -205,9 +209,8 @@ def reproduce(
         )
         pd_source = f"tuned in this run (tune_pd/pd_gains.toml, {cfg.tuning.world} world)"
     else:
-        if not pd_gains_path.is_file():
-            raise InputFileError(f"PD gains file {pd_gains_path} does not exist")
-        eval_cfg = pd_config_from_file(pd_gains_path, cfg)
+        assert given_pd_cfg is not None
+        eval_cfg = given_pd_cfg
         pd_source = f"tuned gains from {pd_gains_path}"
     t_tune = time.perf_counter() - t0 - t_train
 

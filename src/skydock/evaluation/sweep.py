@@ -97,7 +97,8 @@ ALIASES: dict[str, Alias] = {
             "gust_std_n",
             ("disturbances.gust.sigma_max_n",),
             (0.0, 0.75, 1.5, 2.25, 3.0),
-            "largest per-episode OU gust force std (N); each episode's std is uniform in [0, V]",
+            "OU gust force std at full difficulty (N): every episode at V with the default "
+            "disturbances.gust.level_min_fraction = 1 (uniform in [fraction V, V] otherwise)",
         ),
         Alias(
             "wake_gain_n",
@@ -604,11 +605,13 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
     ax.yaxis.set_major_formatter(PercentFormatter(decimals=1 if hi_all - lo_all < 5 else 0))
     ax.set_ylabel("success (95 % Wilson CI)" + ("\n[y axis zoomed]" if y1 - y0 < 90 else ""))
     ax.grid(alpha=0.3)
-    cfg_vals = [spec["config_values"][k] for k in spec["keys"]]  # not the fixed keys (e.g. a spread)
+    cfg_vals = [spec["config_values"][k] for k in spec["keys"]]
+    # a point is the config's operating point only if the keys an alias fixes (e.g. a spread) agree too
+    fixed_match = all(_same_value(spec["config_values"].get(k), v) for k, v in spec["fixed"].items())
     if categorical:
         cfg_v = cfg_vals[0] if all(v == cfg_vals[0] for v in cfg_vals) else None
         ticks = [
-            f"{lab}\n(config)" if v == cfg_v and type(v) is type(cfg_v) else lab
+            f"{lab}\n(config)" if fixed_match and v == cfg_v and type(v) is type(cfg_v) else lab
             for v, lab in zip(values, spec["labels"])
         ]
         bx.set_xticks(xs, ticks)
@@ -621,7 +624,7 @@ def plot_parameter(metrics: Mapping[str, Any], spec: Mapping[str, Any], path: st
                 a.axvspan(
                     min(nums), max(nums), color="0.5", alpha=0.12, lw=0, label="config range" if a is ax else None
                 )
-        elif nums:
+        elif nums and fixed_match:
             for a in (ax, bx):
                 a.axvline(nums[0], color="0.45", ls=":", lw=1.2, label="config value" if a is ax else None)
             ticks = [f"{lab}\n(config)" if float(v) == nums[0] else lab for v, lab in zip(values, ticks)]
