@@ -5,8 +5,9 @@ one list per shard model), and reported with each finished episode:
 
 * ``contact_hard``: the first foot contact came with a relative vertical speed above
   ``success.vertical_speed_max_m_s`` (the capture envelope's 0.35 m/s);
-* ``contact_tip_over``: after touching the deck, the child's tilt relative to the deck
-  normal exceeded ``tip_over_deg`` (the legs can no longer hold it);
+* ``contact_tip_over``: while a foot was on the deck, the child's tilt relative to the deck
+  normal exceeded ``tip_over_deg`` (the legs can no longer hold it); a tilt in the air after
+  a bounce is not a tip-over;
 * ``contact_bounce``: after touching, the feet left the deck for longer than
   ``bounce_s`` while the child was not captured;
 * ``impact_speed_m_s``: the relative vertical speed at the first contact (NaN if none).

@@ -811,7 +811,7 @@ def contact_update_kernel(
         touched[i] = t
         cx, cy, cz = _quat_z_axis(qpos[i, 1, 3], qpos[i, 1, 4], qpos[i, 1, 5], qpos[i, 1, 6])
         mx, my, mz = _quat_z_axis(qpos[i, 0, 3], qpos[i, 0, 4], qpos[i, 0, 5], qpos[i, 0, 6])
-        if t and cx * mx + cy * my + cz * mz < cos_tip:
+        if now[i] and cx * mx + cy * my + cz * mz < cos_tip:  # tilted over while a foot is on the deck
             tip[i] = 1.0
         captured = eq_active[eq_ids[i]] != 0
         air[i] = air[i] + dt if (t and not now[i] and not captured) else 0.0
