@@ -206,22 +206,42 @@ def plot_heldout_comparison(
     fig, axes = _figure(11.0, 4.2, ncols=2)
     ax, bx = axes[0]
     names = list(metrics["controllers"])
+    lows: list[float] = []
+    paper_drawn = False
     for i, name in enumerate(names):
         m = metrics["controllers"][name]
         rate = m["success_rate"] or 0.0
         lo, hi = (v if v is not None else rate for v in m["success_ci95"])
-        ax.bar(i, 100 * rate, color=_color(name, i), alpha=0.85)
-        ax.errorbar(i, 100 * rate, yerr=[[100 * (rate - lo)], [100 * (hi - rate)]], color="k", capsize=6, lw=1.2)
-        ax.text(i, 100 * rate + 1.5, f"{100 * rate:.2f} %", ha="center", va="bottom", fontsize=9)
+        lows.append(100 * lo)
+        # a point with its interval (not a bar from zero): the axis can then zoom on the differences
+        ax.errorbar(
+            i,
+            100 * rate,
+            yerr=[[100 * (rate - lo)], [100 * (hi - rate)]],
+            fmt="o",
+            ms=8,
+            color=_color(name, i),
+            ecolor="k",
+            capsize=6,
+            lw=1.2,
+        )
+        ax.annotate(f"{100 * rate:.2f} %", (i, 100 * rate), xytext=(9, 0), textcoords="offset points", ha="left",
+                    va="center", fontsize=9)  # fmt: skip
         for t in targets:
             if t.controller == name and t.metric == "success_rate" and t.value is not None:
-                ax.plot([i - 0.4, i + 0.4], [100 * t.value] * 2, "k--", lw=1.2)
-                ax.text(i + 0.42, 100 * t.value, f"paper {100 * t.value:.2f} %", va="center", fontsize=8)
+                ax.plot([i - 0.35, i + 0.35], [100 * t.value] * 2, "k--", lw=1.2,
+                        label=None if paper_drawn else "the paper's value")  # fmt: skip
+                lows.append(100 * t.value)
+                paper_drawn = True
     ax.set_xticks(range(len(names)), names)
-    ax.set_ylim(0, 110)
-    ax.set_ylabel("held-out success (%)")
+    ax.set_xlim(-0.6, len(names) - 0.4)
+    ymin = max(0.0, min(lows) - 3.0) if lows else 0.0
+    ax.set_ylim(ymin, 101.5)
+    ax.set_ylabel("held-out success (%)" + ("  [axis zoomed]" if ymin > 0 else ""))
     ax.set_title(f"Success over {metrics.get('episodes', '?')} common episodes (95 % Wilson CI)")
     ax.grid(axis="y", alpha=0.3)
+    if paper_drawn:
+        ax.legend(fontsize=8, loc="lower left")
 
     median_paper = next((t.value for t in targets if t.metric == "median_planar_error_m" and t.value is not None), None)
     for i, name in enumerate(names):
@@ -251,7 +271,9 @@ def plot_heldout_comparison(
 
 def plot_failure_classes(metrics: Mapping[str, Any], path: str | Path) -> Path:
     """Failed episodes per failure class and controller, as % of the episodes (counts on the bars)."""
-    fig, axes = _figure(9.0, 4.0)
+    import textwrap
+
+    fig, axes = _figure(12.0, 4.4)
     ax = axes[0][0]
     names = list(metrics["controllers"])
     width = 0.8 / max(len(names), 1)
@@ -266,8 +288,10 @@ def plot_failure_classes(metrics: Mapping[str, Any], path: str | Path) -> Path:
         xs = x - 0.4 + width * (i + 0.5)
         ax.bar(xs, pct, width, color=_color(name, i), label=f"{name} ({m['failures']} failed)")
         for xi, k, p in zip(xs, counts, pct):
-            ax.text(xi, p, str(k), ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, [CLASS_TITLES[c].replace(": ", ":\n") for c in FAILURE_CLASSES], fontsize=8)
+            if k:
+                ax.text(xi, p, str(k), ha="center", va="bottom", fontsize=7)
+    labels = ["\n".join(textwrap.wrap(CLASS_TITLES[c].replace(": ", ": "), 16)) for c in FAILURE_CLASSES]
+    ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel("failed episodes (% of episodes)")
     ax.set_ylim(0, max(top * 1.2, 1.0))
     ax.set_title("Failure classes from log signatures")
