@@ -12,7 +12,9 @@ import pytest
 
 from skydock.config import (
     _CROSS_CHECKS,
+    _FAILURE_LIMITS,
     _SAME_VALUE,
+    _STRICTLY_INSIDE,
     SkydockConfig,
     get_value,
     iter_params,
@@ -168,6 +170,11 @@ def random_valid_overrides(seed: int) -> dict[str, Any]:
         lo_k, hi_k = f"fieldlog.{lo_key}", f"fieldlog.{hi_key}"
         a, b = sorted((out[lo_k], out[hi_k]))
         out[lo_k], out[hi_k] = a, (b if b > a else a + 1.0)
+    for in_key, env_key in _STRICTLY_INSIDE:  # the gate's contact limits inside the capture envelope
+        out[in_key] = max(float(rng.uniform(0.1, 0.9)) * out[env_key], 0.011)
+        out[env_key] = max(out[env_key], out[in_key] * 1.01)
+    for a_key, b_key in _FAILURE_LIMITS:  # the failure classes' touchdown limits are the envelope's
+        out[a_key] = out[b_key]
     return out
 
 
