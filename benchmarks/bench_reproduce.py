@@ -20,23 +20,20 @@ from pathlib import Path
 
 
 def raw_mujoco_rate(seconds: float = 2.0) -> float:
-    """Control steps/s of bare ``mj_step`` on the rigid world's shard models (128 pairs, serial)."""
-    import mujoco
+    """Control steps/s of bare ``mj_step`` on the rigid world's shard models (128 pairs, serial), in their state."""
     import numpy as np
 
+    from skydock.bench import raw_mj_step_rate
     from skydock.config import SkydockConfig
     from skydock.sim.rigid.world import RigidRecoveryWorld
 
     world = RigidRecoveryWorld(128, SkydockConfig(), seed=1)
-    world.step(np.zeros((128, 3)))
-    shards = [(s.model, s.data) for s in world.shards]
-    substeps = world.dt / world.physics_dt
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for m, d in shards:
-            mujoco.mj_step(m, d)
-        n += 1
-    return n * 128 / substeps / (time.perf_counter() - t0)
+    for _ in range(5):
+        world.step(np.zeros((128, 3)))
+    try:
+        return raw_mj_step_rate(world, seconds)
+    finally:
+        world.close()
 
 
 def main() -> None:

@@ -73,6 +73,47 @@ def run_terminal_bench(cfg: SkydockConfig, seconds: float = 1.0) -> dict[str, An
     return {"benchmark": "terminal_simulator", "machine": machine_info(), "results": results}
 
 
+def raw_mj_step_rate(world: Any, seconds: float, threads: int = 1) -> float:
+    """Bare ``mj_step`` rate of a rigid world's shard models in their own state, in control steps/s of all pairs.
+
+    Without the controllers the held forces would make the models diverge, so the state is restored
+    every 25 steps (0.1 s) and only the ``mj_step`` calls are timed; ``threads`` > 1 steps the shards
+    in a thread pool.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    snapshots = []
+    for sh in world.shards:
+        snap = np.empty(mujoco.mj_stateSize(sh.model, spec))
+        mujoco.mj_getState(sh.model, sh.data, snap, spec)
+        snapshots.append(snap)
+
+    def step25(sh: Any) -> None:
+        for _ in range(25):
+            mujoco.mj_step(sh.model, sh.data)
+
+    per_control = world.cfg.timing.control_dt_s / world.cfg.timing.physics_dt_s
+    k, spent = 0, 0.0
+    with ThreadPoolExecutor(max_workers=max(1, min(threads, len(world.shards)))) as pool:
+        while spent < seconds:
+            for sh, snap in zip(world.shards, snapshots, strict=True):
+                mujoco.mj_setState(sh.model, sh.data, snap, spec)
+            t0 = time.perf_counter()
+            if threads > 1:
+                list(pool.map(step25, world.shards))
+            else:
+                for sh in world.shards:
+                    step25(sh)
+            spent += time.perf_counter() - t0
+            k += 25
+    for sh, snap in zip(world.shards, snapshots, strict=True):
+        mujoco.mj_setState(sh.model, sh.data, snap, spec)
+    return k / spent / per_control * world.n
+
+
 def rigid_throughput(
     n_envs: int, cfg: SkydockConfig, seconds: float = 2.0, threads: tuple[int, ...] = (1, 2), rounds: int = 4
 ) -> dict[str, Any]:
@@ -84,9 +125,6 @@ def rigid_throughput(
     world switched between them), so that the machine's load drifts into every count alike; the
     ratio to one thread is reported as the ratio of the totals and the median of the per-round ratios.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
-    import mujoco
 
     from skydock.sim.rigid.world import RigidRecoveryWorld
 
@@ -114,43 +152,10 @@ def rigid_throughput(
             per_round[k].append(done * n_envs / elapsed)
     rate = {k: steps[k] * n_envs / spent[k] for k in threads}
     world.threads = 1
-    per_control = cfg.timing.control_dt_s / cfg.timing.physics_dt_s
-    # Raw stepping of the same models in the world's own state (contacts included): without
-    # the controllers the held forces would make them diverge, so the state is restored every
-    # 25 steps (0.1 s) and only the mj_step calls are timed.
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    snapshots = []
-    for sh in world.shards:
-        snap = np.empty(mujoco.mj_stateSize(sh.model, spec))
-        mujoco.mj_getState(sh.model, sh.data, snap, spec)
-        snapshots.append(snap)
-
-    def restore() -> None:
-        for sh, snap in zip(world.shards, snapshots, strict=True):
-            mujoco.mj_setState(sh.model, sh.data, snap, spec)
-
-    def step25(sh: Any) -> None:
-        for _ in range(25):
-            mujoco.mj_step(sh.model, sh.data)
-
-    raw: dict[str, float] = {}
+    raw: dict[str, float] = {"serial": raw_mj_step_rate(world, seconds / 2)}
     k_max = max(threads)
-    with ThreadPoolExecutor(max_workers=max(1, min(k_max, len(world.shards)))) as pool:
-        for name, parallel in (("serial", False), (f"threads_{k_max}", True)):
-            if parallel and k_max == 1:
-                continue
-            k, spent_raw = 0, 0.0
-            while spent_raw < seconds / 2:
-                restore()
-                t0 = time.perf_counter()
-                if parallel:
-                    list(pool.map(step25, world.shards))
-                else:
-                    for sh in world.shards:
-                        step25(sh)
-                spent_raw += time.perf_counter() - t0
-                k += 25
-            raw[name] = k / spent_raw / per_control * n_envs
+    if k_max > 1:
+        raw[f"threads_{k_max}"] = raw_mj_step_rate(world, seconds / 2, threads=k_max)
     world.close()
     base = rate[threads[0]]
     best = max(threads, key=lambda t: rate[t])
