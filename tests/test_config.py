@@ -13,7 +13,6 @@ import pytest
 from skydock.config import (
     _CROSS_CHECKS,
     _FAILURE_LIMITS,
-    _SAME_VALUE,
     _STRICTLY_INSIDE,
     SkydockConfig,
     get_value,
@@ -24,6 +23,7 @@ from skydock.config import (
     to_toml,
     with_overrides,
 )
+from skydock.config_base import derived_from
 from skydock.errors import ConfigError, SkydockError
 from skydock.fieldlog.config import _PAIRS as FIELDLOG_PAIRS
 
@@ -88,7 +88,9 @@ PAPER_DEFAULTS: dict[str, Any] = {
     "autonomy.action.scale_z_m_s": 1.0,
 }
 
-PARAMS = list(iter_params(SkydockConfig()))
+# The config keys (derived leaves, copies of another key, are not keys).
+PARAMS = [(k, f, v) for k, f, v in iter_params(SkydockConfig()) if derived_from(f) is None]
+DERIVED = {k: derived_from(f) for k, f, _ in iter_params(SkydockConfig()) if derived_from(f) is not None}
 NUMERIC = [(k, f) for k, f, v in PARAMS if not isinstance(v, (bool, str))]
 
 
@@ -150,7 +152,7 @@ def random_valid_overrides(seed: int) -> dict[str, Any]:
     """Random in-range values for every numeric parameter (min <= max pairs kept), and flipped booleans."""
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {}
-    coupled = {a for a, _ in _SAME_VALUE}
+    coupled = {"vehicles.carrier_mass_kg", "vehicles.child_mass_kg"}  # must exceed the rigid mass breakdown
     for key, f, value in PARAMS:
         if key.startswith("rigid.") or key in coupled:
             continue  # physically coupled (masses, propeller spacing): covered by tests/sim/rigid
@@ -193,15 +195,12 @@ def test_toml_round_trip_random_values(tmp_path: Path, seed: int) -> None:
 def test_partial_toml_keeps_other_defaults(tmp_path: Path) -> None:
     """A TOML file with a few keys changes only those; an int in a float field is accepted as float."""
     path = tmp_path / "cfg.toml"
-    path.write_text(
-        "[sensors.marker]\ndropout_prob = 0.2\n\n[vehicles]\nchild_mass_kg = 2\n\n[rigid.child]\nmass_kg = 2.0\n",
-        encoding="utf-8",
-    )
+    path.write_text("[sensors.marker]\ndropout_prob = 0.2\n\n[vehicles]\nchild_mass_kg = 2\n", encoding="utf-8")
     cfg = load_config(path)
     assert cfg.sensors.marker.dropout_prob == 0.2
     assert cfg.vehicles.child_mass_kg == 2.0 and isinstance(cfg.vehicles.child_mass_kg, float)
     assert cfg.sensors.marker.noise_sigma_m == 0.015
-    back = {"sensors.marker.dropout_prob": 0.15, "vehicles.child_mass_kg": 1.9, "rigid.child.mass_kg": 1.9}
+    back = {"sensors.marker.dropout_prob": 0.15, "vehicles.child_mass_kg": 1.9}
     assert with_overrides(cfg, back) == SkydockConfig()
 
 
@@ -464,3 +463,56 @@ def test_physics_step_divides_control_step_as_in_the_paper() -> None:
     """50 ms control over 4 ms physics is the paper's 12.5 ratio and is accepted."""
     cfg = SkydockConfig()
     assert math.isclose(cfg.timing.control_dt_s / cfg.timing.physics_dt_s, 12.5)
+
+
+# ----------------------------------------------------------------------------- one source for masses and deck
+
+
+def test_rigid_masses_and_deck_are_derived_from_vehicles() -> None:
+    """The rigid world's masses and deck are the vehicles section's, the only keys for them."""
+    assert DERIVED == {
+        "rigid.carrier.mass_kg": "vehicles.carrier_mass_kg",
+        "rigid.child.mass_kg": "vehicles.child_mass_kg",
+        "rigid.carrier.deck_diameter_m": "vehicles.deck_diameter_m",
+    }
+    cfg = load_config(
+        None, ["vehicles.carrier_mass_kg=15.5", "vehicles.child_mass_kg=2.25", "vehicles.deck_diameter_m=1.2"]
+    )
+    assert (cfg.rigid.carrier.mass_kg, cfg.rigid.child.mass_kg, cfg.rigid.carrier.deck_diameter_m) == (15.5, 2.25, 1.2)
+    assert cfg.rigid.child.deck_diameter_m == 0.0  # the child's (no deck) is its own key, untouched
+    again = with_overrides(cfg, {"vehicles.child_mass_kg": 2.5})
+    assert again.rigid.child.mass_kg == 2.5 and again.rigid.carrier.mass_kg == 15.5
+    # dataclasses.replace re-derives too
+    assert dataclasses.replace(cfg, vehicles=SkydockConfig().vehicles).rigid == SkydockConfig().rigid
+
+
+@pytest.mark.parametrize("old_key", ["rigid.carrier.mass_kg", "rigid.child.mass_kg", "rigid.carrier.deck_diameter_m"])
+def test_old_rigid_keys_are_refused_naming_the_new_key(tmp_path: Path, old_key: str) -> None:
+    """A TOML file (or an override) that still sets a removed rigid key fails, naming the key to set instead."""
+    section, name = old_key.rsplit(".", 1)
+    path = tmp_path / "old.toml"
+    path.write_text(f"[{section}]\n{name} = 2.0\n", encoding="utf-8")
+    for load in (lambda: load_config(path), lambda: load_config(None, [f"{old_key}=2.0"])):
+        with pytest.raises(ConfigError) as exc:
+            load()
+        msg = one_line(exc)
+        assert old_key in msg and f"set {DERIVED[old_key]} instead" in msg
+
+
+def test_derived_leaves_are_not_written_as_keys() -> None:
+    """The resolved config.toml and to_dict hold the keys only; the reference names the derived values apart."""
+    text = to_toml(SkydockConfig())
+    carrier = text.split("[rigid.carrier]\n", 1)[1].split("\n\n", 1)[0]
+    assert not any(line.startswith(("mass_kg =", "deck_diameter_m =")) for line in carrier.splitlines())
+    assert "mass_kg" not in to_dict(SkydockConfig())["rigid"]["child"]
+    ref = parameter_reference()
+    assert "| `rigid.carrier.mass_kg` |" not in ref
+    assert "`rigid.carrier.mass_kg` (from `vehicles.carrier_mass_kg`)" in ref
+
+
+def test_vehicle_mass_below_the_rigid_mass_breakdown_names_the_vehicles_key() -> None:
+    """A child lighter than its motors and arms (4 x (0.09 + 0.03) kg) is refused under vehicles.child_mass_kg."""
+    with pytest.raises(ConfigError) as exc:
+        load_config(None, ["vehicles.child_mass_kg=0.45"])
+    msg = one_line(exc)
+    assert msg.startswith("vehicles.child_mass_kg = 0.45") and "0.480 kg" in msg

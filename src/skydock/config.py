@@ -27,6 +27,7 @@ from skydock.config_base import (
     SEC_SIM,
     _range_text,
     _type_hints,
+    derived_from,
     get_value,
     iter_params,
     param,
@@ -39,6 +40,7 @@ from skydock.fieldlog.config import FieldLogConfig
 from skydock.mission.config import MissionConfig
 from skydock.sim.rigid.config import RigidConfig
 from skydock.sim.rigid.world_config import RigidWorldConfig
+from skydock.vehicles_config import VehiclesConfig
 
 T = TypeVar("T")
 
@@ -54,19 +56,6 @@ class TimingConfig:
     control_dt_s: float = param(
         0.05, unit="s", lo=0.01, hi=0.2, paper=SEC_SIM, doc="Navigation/control period (20 Hz)."
     )
-
-
-# --------------------------------------------------------------------------- vehicles
-
-
-@dataclass(frozen=True)
-class VehiclesConfig:
-    """Mass and geometry of the carrier (mother) and the child."""
-
-    carrier_mass_kg: float = param(14.0, unit="kg", lo=1.0, hi=100.0, paper=SEC_HW, doc="Carrier hexarotor mass.")
-    child_mass_kg: float = param(1.9, unit="kg", lo=0.1, hi=20.0, paper=SEC_HW, doc="Child quadrotor mass.")
-    deck_diameter_m: float = param(0.95, unit="m", lo=0.2, hi=5.0, paper=SEC_HW, doc="Recovery deck diameter.")
-    child_diameter_m: float = param(0.75, unit="m", lo=0.1, hi=3.0, paper=SEC_HW, doc="Child overall diameter.")
 
 
 # --------------------------------------------------------------------------- sensors
@@ -1048,7 +1037,32 @@ class SkydockConfig:
     mission: MissionConfig = section(MissionConfig)
 
     def __post_init__(self) -> None:
+        validate_section(self.vehicles, "vehicles.")  # the source of the derived leaves, checked first
+        for f in dataclasses.fields(self):
+            sub = getattr(self, f.name)
+            filled = _fill_derived(sub, self)
+            if filled is not sub:
+                object.__setattr__(self, f.name, filled)
         validate(self)
+
+
+def _fill_derived(obj: Any, root: Any) -> Any:
+    """``obj`` with every derived leaf (:func:`~skydock.config_base.derived`) set from its source key in
+    ``root``; the same object when nothing changes."""
+    changes: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            new = _fill_derived(v, root)
+            if new is not v:
+                changes[f.name] = new
+        else:
+            source = derived_from(f)
+            if source is not None:
+                want = get_value(root, source)
+                if want != v:
+                    changes[f.name] = want
+    return dataclasses.replace(obj, **changes) if changes else obj
 
 
 # --------------------------------------------------------------------------- machinery
@@ -1079,13 +1093,6 @@ _FAILURE_LIMITS: tuple[tuple[str, str], ...] = (
     ("evaluation.failure_classes.touchdown_vxy_m_s", "success.planar_speed_max_m_s"),
 )
 
-# The rigid-body world describes the same vehicles in detail: its values must agree.
-_SAME_VALUE: tuple[tuple[str, str], ...] = (
-    ("vehicles.carrier_mass_kg", "rigid.carrier.mass_kg"),
-    ("vehicles.child_mass_kg", "rigid.child.mass_kg"),
-    ("vehicles.deck_diameter_m", "rigid.carrier.deck_diameter_m"),
-)
-
 
 def validate(cfg: SkydockConfig) -> None:
     """Check every leaf's type and range, and the min <= max pairs."""
@@ -1101,11 +1108,10 @@ def validate(cfg: SkydockConfig) -> None:
                 f"{in_key} = {in_v!r} must be below {env_key} = {env_v!r} (the gate must not authorise a contact "
                 "outside the capture envelope)"
             )
-    for keys, why in ((_SAME_VALUE, "the same vehicle"), (_FAILURE_LIMITS, "the capture envelope")):
-        for a_key, b_key in keys:
-            a_v, b_v = get_value(cfg, a_key), get_value(cfg, b_key)
-            if abs(a_v - b_v) > 1e-9 * max(1.0, abs(a_v)):
-                raise ConfigError(f"{a_key} = {a_v!r} must equal {b_key} = {b_v!r} ({why}); set both")
+    for a_key, b_key in _FAILURE_LIMITS:
+        a_v, b_v = get_value(cfg, a_key), get_value(cfg, b_key)
+        if abs(a_v - b_v) > 1e-9 * max(1.0, abs(a_v)):
+            raise ConfigError(f"{a_key} = {a_v!r} must equal {b_key} = {b_v!r} (the capture envelope); set both")
 
 
 def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:
@@ -1116,8 +1122,14 @@ def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:
     names = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     kwargs: dict[str, Any] = {}
     for k, v in data.items():
-        if k not in names:
-            allowed = ", ".join(sorted(names))
+        if k not in names or derived_from(names[k]) is not None:
+            if k in names:
+                source = derived_from(names[k])
+                raise ConfigError(
+                    f"{prefix}{k} is not a config key (any more): it is taken from {source}, the one source of "
+                    f"the vehicle masses and deck; set {source} instead"
+                )
+            allowed = ", ".join(sorted(n for n, f in names.items() if derived_from(f) is None))
             raise ConfigError(f"unknown config key {prefix}{k}; allowed keys here: {allowed}")
         sub = hints[k]
         if dataclasses.is_dataclass(sub):
@@ -1133,12 +1145,15 @@ def _tree_to_dict(obj: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        out[f.name] = _tree_to_dict(v) if dataclasses.is_dataclass(v) else v
+        if dataclasses.is_dataclass(v):
+            out[f.name] = _tree_to_dict(v)
+        elif derived_from(f) is None:
+            out[f.name] = v
     return out
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
-    """The config as a nested plain dict."""
+    """The config as a nested plain dict of its keys (derived leaves left out: they are not keys)."""
     return _tree_to_dict(cfg)
 
 
@@ -1224,7 +1239,7 @@ def to_toml(cfg: Any) -> str:
     lines: list[str] = []
 
     def emit(obj: Any, prefix: str) -> None:
-        scalars = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj)]
+        scalars = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj) if derived_from(f) is None]
         leaf = [(n, v) for n, v in scalars if not dataclasses.is_dataclass(v)]
         if prefix and leaf:
             lines.append(f"[{prefix}]")
@@ -1252,10 +1267,20 @@ def parameter_reference(cfg: SkydockConfig | None = None) -> str:
         "| key | unit | default | allowed | paper section | description |",
         "|---|---|---|---|---|---|",
     ]
+    derived_rows: list[str] = []
     for key, f, value in iter_params(cfg):
         m = f.metadata
+        if derived_from(f) is not None:
+            derived_rows.append(f"`{key}` (from `{derived_from(f)}`)")
+            continue
         rows.append(
             f"| `{key}` | {m.get('unit', '')} | `{_toml_value(value)}` | {_range_text(m)} | "
             f"{m.get('paper', CHOICE)} | {m.get('doc', '').replace('|', '/')} |"
         )
+    if derived_rows:
+        rows += [
+            "",
+            "Derived values, not keys (one source: set the key they come from; a file or override that sets them "
+            "is refused): " + ", ".join(derived_rows) + ".",
+        ]
     return "\n".join(rows) + "\n"

@@ -44,6 +44,31 @@ def param(
     return field(default=default, metadata=meta)
 
 
+# Metadata key of a derived leaf: the dotted config key it is copied from.
+DERIVED_FROM = "derived_from"
+
+
+def derived(source_cls: type, name: str, key: str, *, doc: str) -> Any:
+    """Declare a leaf that is *not* a config key but a copy of the parameter ``key``.
+
+    ``key`` is the dotted key of field ``name`` of ``source_cls``; the default, unit, range and
+    paper section are that field's (one source). The root config copies the value in; loading a
+    TOML file or an override that sets the derived leaf is an error naming ``key``. Use it where
+    a section needs a value that another section owns (``rigid.carrier.mass_kg`` is
+    ``vehicles.carrier_mass_kg``).
+    """
+    src = {f.name: f for f in dataclasses.fields(source_cls)}[name]
+    meta = dict(src.metadata)
+    meta.update(doc=doc, **{DERIVED_FROM: key})
+    return field(default=src.default, metadata=meta)
+
+
+def derived_from(f: dataclasses.Field[Any]) -> str | None:
+    """The source key of a derived leaf (:func:`derived`), else None."""
+    v = f.metadata.get(DERIVED_FROM)
+    return None if v is None else str(v)
+
+
 def section(cls: type[T]) -> Any:
     """Declare a nested config section (a frozen dataclass with its own defaults)."""
     return field(default_factory=cls)

@@ -21,18 +21,28 @@ factories, because the TOML loader builds a section from the annotated type: a p
 The common fields live in the base classes :class:`VehicleConfig` and
 :class:`FlightControlConfig`, which is the type the rest of the code accepts.
 
+The vehicle masses and the carrier's deck diameter have one source, the root section
+``vehicles``: ``rigid.carrier.mass_kg``, ``rigid.child.mass_kg`` and
+``rigid.carrier.deck_diameter_m`` are derived leaves (:func:`~skydock.config_base.derived`),
+not config keys. Their defaults are the ``vehicles`` defaults; inside the root config they are
+copies of ``vehicles.carrier_mass_kg``, ``vehicles.child_mass_kg`` and
+``vehicles.deck_diameter_m`` (a TOML file or ``--set`` that names them is refused, naming the
+key to set instead). A standalone :class:`RigidConfig` keeps the defaults.
+
 Every section validates itself on construction (type and range of each leaf, plus the
 cross checks in ``_check``), so it is checked standalone and inside the root config.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import typing
 from dataclasses import dataclass
 from typing import Any
 
-from skydock.config_base import SEC_HW, SEC_SIM, param, section, validate_section
+from skydock.config_base import SEC_HW, SEC_SIM, derived, derived_from, param, section, validate_section
 from skydock.errors import ConfigError
+from skydock.vehicles_config import VehiclesConfig
 
 __all__ = [
     "AIRFRAMES",
@@ -129,9 +139,10 @@ class VehicleConfig(_Validated):
             )
         rotating = self.n_rotors * (self.motor_mass_kg + self.arm_mass_kg) + self.deck_mass_kg
         if rotating >= self.mass_kg:
+            source = derived_from(next(f for f in dataclasses.fields(self) if f.name == "mass_kg"))
             raise ConfigError(
-                f"{self._KEY}mass_kg = {self.mass_kg!r} must exceed motors + arms + deck = {rotating:.3f} kg "
-                "(the rest is the central body)"
+                f"{source or self._KEY + 'mass_kg'} = {self.mass_kg!r} ({self._KEY}mass_kg) must exceed the "
+                f"{self._KEY.rstrip('.')} motors + arms + deck = {rotating:.3f} kg (the rest is the central body)"
             )
 
 
@@ -142,7 +153,9 @@ class CarrierVehicleConfig(VehicleConfig):
     _KEY: typing.ClassVar[str] = "rigid.carrier."
 
     airframe: str = param("hexa_x", unit="-", choices=AIRFRAMES, paper=SEC_HW, doc="Hexarotor, PX4 'Hexa X' geometry.")
-    mass_kg: float = param(14.0, unit="kg", lo=1.0, hi=100.0, paper=SEC_HW, doc="Carrier take-off mass.")
+    mass_kg: float = derived(
+        VehiclesConfig, "carrier_mass_kg", "vehicles.carrier_mass_kg", doc="Carrier take-off mass (from vehicles)."
+    )
     arm_length_m: float = param(
         0.65,
         unit="m",
@@ -225,8 +238,8 @@ class CarrierVehicleConfig(VehicleConfig):
     deck_mass_kg: float = param(
         1.0, unit="kg", lo=0.0, hi=20.0, doc="Recovery plate with marker and mounts, a thin disc (composite sheet)."
     )
-    deck_diameter_m: float = param(
-        0.95, unit="m", lo=0.0, hi=5.0, paper=SEC_HW, doc="Recovery deck diameter (same as vehicles.deck_diameter_m)."
+    deck_diameter_m: float = derived(
+        VehiclesConfig, "deck_diameter_m", "vehicles.deck_diameter_m", doc="Recovery deck diameter (from vehicles)."
     )
     deck_height_m: float = param(
         0.30,
@@ -269,7 +282,9 @@ class ChildVehicleConfig(VehicleConfig):
     _KEY: typing.ClassVar[str] = "rigid.child."
 
     airframe: str = param("quad_x", unit="-", choices=AIRFRAMES, paper=SEC_HW, doc="Quadrotor, PX4 'Quad X' geometry.")
-    mass_kg: float = param(1.9, unit="kg", lo=0.1, hi=20.0, paper=SEC_HW, doc="Child take-off mass.")
+    mass_kg: float = derived(
+        VehiclesConfig, "child_mass_kg", "vehicles.child_mass_kg", doc="Child take-off mass (from vehicles)."
+    )
     arm_length_m: float = param(
         0.248,
         unit="m",
