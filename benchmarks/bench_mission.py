@@ -14,8 +14,8 @@ from pathlib import Path
 from skydock.bench import machine_info
 from skydock.config import load_config
 from skydock.controllers.registry import make_controller
-from skydock.fieldlog.sim_logs import analyze_mission_logs, write_mission_logs
 from skydock.mission.campaign import simulate_missions
+from skydock.mission.ulog_export import analyze_mission_logs, write_mission_logs
 
 
 def main() -> None:

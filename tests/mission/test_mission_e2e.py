@@ -12,8 +12,8 @@ from skydock.autonomy.mission import Phase
 from skydock.cli import main
 from skydock.config import SkydockConfig, load_config
 from skydock.controllers.registry import make_controller
-from skydock.fieldlog.sim_logs import analyze_mission_logs
 from skydock.mission.campaign import check_invariants, evaluate_trace, simulate_missions
+from skydock.mission.ulog_export import analyze_mission_logs
 
 # short missions: low deployment, a short sortie, brief loiters
 SHORT = [

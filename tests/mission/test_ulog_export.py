@@ -1,4 +1,4 @@
-"""Field-style PX4 logs of a simulated mission (``skydock.fieldlog.sim_logs``) and the results from them.
+"""Field-style PX4 logs of a simulated mission (``skydock.mission.ulog_export``) and the results from them.
 
 The trace is the kinematic test mission of ``_mission_trace`` (latch opens at 20 s, docking
 contact at 89.5 s). Tolerances: release/docking time 1.0 s from the supervisor's phase times
@@ -23,17 +23,16 @@ from skydock.errors import InputFileError
 from skydock.fieldlog import px4_topics
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.reader import read_log
-from skydock.fieldlog.sim_logs import (
+from skydock.mission.trace import MissionTrace
+from skydock.mission.ulog_export import (
     BOOT_AT_START_S,
     EARTH_FIELD_NED_GA,
     GPS_RATE_HZ,
     analyze_mission_logs,
-    quat_flu_enu_to_frd_ned,
-    quat_to_rot,
     write_mission_logs,
-    yaw_ned_rad,
 )
-from skydock.mission.trace import MissionTrace
+from skydock.rotations import quat_flu_enu_to_frd_ned, yaw_ned_rad
+from skydock.rotations import quat_to_rotmat as quat_to_rot
 
 from ._mission_trace import CONTACT_S, META, RELEASE_S, UTC_START_US, VERIFIED_S, make_trace, quat_from_yaw, truth
 

@@ -13,64 +13,23 @@ figures ``trajectory.png`` and ``thrust_mag.png``.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from skydock.errors import InputFileError
+from skydock.fieldlog import figures as figs
+from skydock.fieldlog import report
 from skydock.fieldlog.config import FieldLogConfig
-from skydock.fieldlog.events import EventResult, detect_events
+from skydock.fieldlog.events import detect_events
 from skydock.fieldlog.metrics import OUTCOMES, UNITS, Metrics, compute_metrics
 from skydock.fieldlog.reader import Problem, VehicleLog, read_log
+from skydock.fieldlog.result import SCHEMA, Analysis
 from skydock.fieldlog.sync import UtcClock, fit_utc_clock, height_track, make_reference, valid_fixes
-from skydock.fieldlog.tracks import RelativeGrid, Track, build_track, relative_grid
+from skydock.fieldlog.tracks import build_track, relative_grid
 
-SCHEMA = "skydock.fieldlog.metrics/1"
-
-
-@dataclass
-class Analysis:
-    """Everything one ``analyze`` produced; ``problems`` lists what went wrong."""
-
-    mode: str  # "pair" | "single"
-    cfg: FieldLogConfig
-    inputs: dict[str, Any]
-    carrier: Track | None = None
-    child: Track | None = None
-    grid: RelativeGrid | None = None
-    events: EventResult | None = None
-    metrics: Metrics | None = None
-    sync: dict[str, Any] = field(default_factory=dict)
-    problems: list[Problem] = field(default_factory=list)
-    figures: list[str] = field(default_factory=list)
-
-    def errors(self) -> list[Problem]:
-        return [p for p in self.problems if p.severity == "error"]
-
-    @property
-    def status(self) -> str:
-        return "partial" if self.errors() else "ok"
-
-    def to_json(self) -> dict[str, Any]:
-        m = self.metrics
-        return {
-            "schema": SCHEMA,
-            "status": self.status,
-            "mode": self.mode,
-            "inputs": self.inputs,
-            "sync": self.sync,
-            "events": [e.as_dict() for e in self.events.events] if self.events else [],
-            "event_candidates": self.events.candidates if self.events else [],
-            "notes": self.events.notes if self.events else [],
-            "metrics": m.values if m else {},
-            "units": UNITS,
-            "missing": m.missing if m else {"all": "no log could be analysed"},
-            "evidence": m.evidence if m else {},
-            "problems": [{"severity": p.severity, "where": p.where, "message": p.message} for p in self.problems],
-            "figures": self.figures,
-        }
+__all__ = ["SCHEMA", "Analysis", "analyze", "write_outputs"]
 
 
 def _try_read(path: str | Path | None, role: str, cfg: FieldLogConfig, problems: list[Problem]) -> VehicleLog | None:
@@ -268,14 +227,11 @@ def write_outputs(
     res: Analysis, out_dir: str | Path, *, figures: bool = True, config_toml: str | None = None
 ) -> list[Path]:
     """Write metrics.json, report.md, config.toml (when given) and the figures; returns the paths."""
-    from skydock.fieldlog import report
     from skydock.runio import write_json_atomic, write_text_atomic
 
     out = Path(out_dir)
     written: list[Path] = []
     if figures:
-        from skydock.fieldlog import figures as figs
-
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             for name, fn in (("trajectory.png", figs.trajectory_figure), ("thrust_mag.png", figs.thrust_mag_figure)):

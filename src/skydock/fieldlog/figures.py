@@ -20,7 +20,7 @@ import numpy as np
 from skydock.fieldlog.sync import interp_gapped
 
 if TYPE_CHECKING:
-    from skydock.fieldlog.analysis import Analysis
+    from skydock.fieldlog.result import Analysis
 
 COLORS = {"carrier": "tab:blue", "child": "tab:orange"}
 

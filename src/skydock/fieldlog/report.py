@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from skydock.fieldlog.analysis import Analysis
+    from skydock.fieldlog.result import Analysis
 
 DASH = "--"
 

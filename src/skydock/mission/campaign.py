@@ -4,7 +4,7 @@
 ``mission.batch`` (one MuJoCo model per batch), checks the two safety invariants on every
 mission (:func:`check_invariants`), writes each vehicle's PX4-format ULog file, and computes
 the paper's outdoor results table *from those log files* with the same analysis as for
-field logs (:func:`skydock.fieldlog.sim_logs.analyze_mission_logs`). The supervisor's own
+field logs (:func:`skydock.mission.ulog_export.analyze_mission_logs`). The supervisor's own
 end state is kept beside it as a cross-check, never as the result.
 
 Seeds: batch ``b`` of a campaign with seed ``s`` simulates with world seed
@@ -231,7 +231,7 @@ def evaluate_trace(
     trace: MissionTrace, cfg: SkydockConfig, log_dir: Path, *, gps_layout: str = "v115"
 ) -> MissionResult:
     """Write the mission's two ULog files, analyse them, check the invariants and classify the outcome."""
-    from skydock.fieldlog.sim_logs import analyze_mission_logs, write_mission_logs
+    from skydock.mission.ulog_export import analyze_mission_logs, write_mission_logs
 
     trial = int(trace.meta.get("trial", 0))
     # one folder per trial, as field logs are kept: `skydock logs summarize LOG_DIR` reads them

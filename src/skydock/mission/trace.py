@@ -1,7 +1,7 @@
 """The recorded history of one simulated mission (:class:`MissionTrace`), saved as ``.npz``.
 
 A trace is what a simulated mission leaves behind, in the simulator's frame: the inputs of
-the field-style ULog writer (:mod:`skydock.fieldlog.sim_logs`) and of the video renderer
+the field-style ULog writer (:mod:`skydock.mission.ulog_export`) and of the video renderer
 (:mod:`skydock.mission.render`). Nothing downstream reads the simulator's private state.
 
 Frames and units: world ENU, z up, metres, with the origin on the ground below the

@@ -1,10 +1,14 @@
 """Field-style PX4 logs of a simulated mission, and the results computed from those logs only.
 
 :func:`write_mission_logs` turns a :class:`~skydock.mission.trace.MissionTrace` (world ENU,
-bodies FLU, 20 Hz) into one ULog file per vehicle, as the two autopilots would have logged
-the flight; :func:`analyze_mission_logs` runs the same analysis as for field logs
-(:func:`skydock.fieldlog.analysis.analyze`) on the two files and adds a cross-check against
-skydock's own ``skydock_mission_phase`` topic.
+bodies FLU, 20 Hz) into one ULog file per vehicle with :mod:`skydock.fieldlog`'s writer, as
+the two autopilots would have logged the flight; :func:`analyze_mission_logs` runs the same
+analysis as for field logs (:func:`skydock.fieldlog.analysis.analyze`) on the two files and
+checks it, terminal attempt by terminal attempt, against skydock's own
+``skydock_mission_phase`` topic (:func:`skydock.fieldlog.attempts.compare_attempts`).
+
+This module lives beside the mission code because it knows the simulator's trace and the
+supervisor's phases; :mod:`skydock.fieldlog` knows neither (it must work on field logs alone).
 
 Frames and conversions (the ENU -> NED boundary of ``docs/fieldlog.md``):
 
@@ -17,7 +21,8 @@ Frames and conversions (the ENU -> NED boundary of ``docs/fieldlog.md``):
   origin (``meta``: ``origin_lat_deg``, ``origin_lon_deg``, ``origin_alt_m`` ellipsoidal);
   MSL height = ellipsoidal - ``meta["geoid_undulation_m"]`` (0 when absent); fix type 6 (RTK
   fixed); ``time_utc_usec = utc_start_us + t``; 10 Hz.
-* Attitude: ``q_NED_FRD = q_NED_ENU * q_ENU_FLU * q_FLU_FRD`` (:func:`quat_flu_enu_to_frd_ned`):
+* Attitude: ``q_NED_FRD = q_NED_ENU * q_ENU_FLU * q_FLU_FRD``
+  (:func:`skydock.rotations.quat_flu_enu_to_frd_ned`):
   nose north level is yaw 0, nose east +90 deg; FLU roll = FRD roll, FLU pitch = -FRD pitch.
 * Magnetometer (gauss, body FRD): the Earth field :data:`EARTH_FIELD_NED_GA` rotated into the
   body, plus motor interference along body z proportional to the mean motor thrust, plus white
@@ -47,7 +52,7 @@ from skydock.fieldlog.analysis import analyze
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.ulog_writer import ULogWriter
 from skydock.mission.trace import MissionTrace, VehicleTrace
-from skydock.sim.rigid.rigid_body import quat_mul, quat_to_rotmat
+from skydock.rotations import enu_to_ned, quat_flu_enu_to_frd_ned, quat_to_rotmat, yaw_ned_rad
 
 GPS_RATE_HZ = 10.0  # GNSS rows per second (every other trace row at 20 Hz)
 LAND_DETECTED_RATE_HZ = 1.0  # vehicle_land_detected: 1 Hz heartbeat plus every change
@@ -61,39 +66,6 @@ RANGE_MIN_M, RANGE_MAX_M = 0.01, 40.0  # distance_sensor limits (widened to the 
 REQUIRED_META = ("origin_lat_deg", "origin_lon_deg", "origin_alt_m", "utc_start_us")
 _MIN_UTC_US = 1_000_000_000 * 1_000_000  # 2001-09-09: below it the analysis treats UTC as unknown
 _ACTUATOR_CHANNELS = 12
-
-# q_NED_ENU (180 deg about (1, 1, 0)/sqrt 2) and q_FLU_FRD (180 deg about x), wxyz
-_Q_NED_ENU = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
-_Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
-
-
-# ---------------------------------------------------------------------------- frames
-
-
-def quat_flu_enu_to_frd_ned(q_enu_flu_wxyz: np.ndarray) -> np.ndarray:
-    """Attitude body FLU -> world ENU (wxyz, (..., 4)) to PX4's body FRD -> world NED, unit norm, w >= 0."""
-    q = np.asarray(q_enu_flu_wxyz, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    out = quat_mul(quat_mul(_Q_NED_ENU, q), _Q_FLU_FRD)
-    return np.where(out[..., :1] < 0.0, -out, out)
-
-
-def quat_to_rot(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit wxyz quaternions (body -> world: ``v_W = R v_B``)."""
-    return quat_to_rotmat(np.asarray(q_wxyz, dtype=np.float64))
-
-
-def yaw_ned_rad(q_ned_frd_wxyz: np.ndarray) -> np.ndarray:
-    """PX4 heading (rad, clockwise from north) of FRD -> NED quaternions."""
-    w, x, y, z = np.moveaxis(np.asarray(q_ned_frd_wxyz, dtype=np.float64), -1, 0)
-    return np.asarray(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-
-
-def enu_to_ned(v_enu: np.ndarray) -> np.ndarray:
-    """Vectors (..., 3) ENU -> NED: (north, east, down) = (y, x, -z)."""
-    v = np.asarray(v_enu, dtype=np.float64)
-    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
-
 
 # ---------------------------------------------------------------------------- writing
 
@@ -229,7 +201,7 @@ def _write_vehicle(trace: MissionTrace, role: str, path: Path, gps_layout: str) 
     w.append("actuator_motors", {"timestamp": ts, "timestamp_sample": ts, "control": control})
 
     # magnetometer: Earth field into body FRD, motor interference, noise
-    r_ned_frd = quat_to_rot(q)
+    r_ned_frd = quat_to_rotmat(q)
     b = np.einsum("nji,j->ni", r_ned_frd, EARTH_FIELD_NED_GA)
     b[:, 2] += MOTOR_MAG_GA[role] * mean_thrust
     b += rng.normal(0.0, MAG_NOISE_GA, b.shape)

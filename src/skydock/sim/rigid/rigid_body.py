@@ -23,6 +23,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from skydock.rotations import (
+    quat_conj,
+    quat_from_rotmat,
+    quat_from_yaw,
+    quat_mul,
+    quat_normalize,
+    quat_to_rotmat,
+    quat_to_rpy,
+    quat_z_axis,
+)
 from skydock.sim.rigid.vehicles import VehicleParams, drag_force_B, motor_lag_step, rotor_wrench_B
 
 __all__ = [
@@ -41,22 +51,7 @@ __all__ = [
 ]
 
 
-# --------------------------------------------------------------------------- quaternions (wxyz, batched)
-
-
-def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product ``p ⊗ q`` of (N, 4) quaternions."""
-    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
-    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
-    )
+# --------------------------------------------------------------------------- vectors (quaternions: skydock.rotations)
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -64,73 +59,6 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
-
-
-def quat_z_axis(q: np.ndarray) -> np.ndarray:
-    """Third column of ``R(q)``: the body z axis in the parent frame, (N, 3)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)], axis=-1)
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    out: np.ndarray = q * np.array([1.0, -1.0, -1.0, -1.0])
-    return out
-
-
-def quat_normalize(q: np.ndarray) -> np.ndarray:
-    out: np.ndarray = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return out
-
-
-def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) of unit quaternions (N, 4)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty((*q.shape[:-1], 3, 3))
-    R[..., 0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[..., 0, 1] = 2.0 * (x * y - w * z)
-    R[..., 0, 2] = 2.0 * (x * z + w * y)
-    R[..., 1, 0] = 2.0 * (x * y + w * z)
-    R[..., 1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[..., 1, 2] = 2.0 * (y * z - w * x)
-    R[..., 2, 0] = 2.0 * (x * z - w * y)
-    R[..., 2, 1] = 2.0 * (y * z + w * x)
-    R[..., 2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return R
-
-
-def quat_from_rotmat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (N, 4), ``w >= 0``, of rotation matrices (N, 3, 3) (Shepperd's method, branch-free)."""
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    tr = m00 + m11 + m22
-    # The four candidate squared magnitudes; pick the largest per row for stability.
-    cand = np.stack([1.0 + tr, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1)
-    k = np.argmax(cand, axis=-1)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 1e-300))
-    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
-    s21, s02, s10 = R[..., 2, 1] + R[..., 1, 2], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 0] + R[..., 0, 1]
-    q0 = np.stack([0.25 * s, d21 / s, d02 / s, d10 / s], axis=-1)
-    q1 = np.stack([d21 / s, 0.25 * s, s10 / s, s02 / s], axis=-1)
-    q2 = np.stack([d02 / s, s10 / s, 0.25 * s, s21 / s], axis=-1)
-    q3 = np.stack([d10 / s, s02 / s, s21 / s, 0.25 * s], axis=-1)
-    q = np.choose(k[..., None], [q0, q1, q2, q3])
-    q = q * np.where(q[..., :1] < 0.0, -1.0, 1.0)
-    return quat_normalize(q)
-
-
-def quat_from_yaw(yaw_rad: np.ndarray) -> np.ndarray:
-    """Level attitude with heading ``yaw_rad`` (ENU: counter-clockwise from east about +z), (N, 4)."""
-    h = 0.5 * np.asarray(yaw_rad, dtype=np.float64)
-    z = np.zeros_like(h)
-    return np.stack([np.cos(h), z, z, np.sin(h)], axis=-1)
-
-
-def quat_to_rpy(q: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll about x_B, pitch about y_B, yaw about z_W), (N, 3) rad. FLU: +pitch is nose down."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
 
 
 def quat_integrate_body_rate(q: np.ndarray, omega_B: np.ndarray, dt_s: float) -> np.ndarray:
