@@ -12,6 +12,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from skydock import __version__
 from skydock.errors import SkydockError
@@ -28,9 +29,30 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+class SkydockArgumentParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one ``skydock: error:`` line (exit code 2).
+
+    argparse prints the usage block and ``prog: error: message``; skydock prints every
+    user error the same way, one line naming the command and the argument. Sub-command
+    parsers inherit this class.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        cmd = self.prog.removeprefix("skydock").strip()
+        text = " ".join(message.split())
+        where = f"{cmd}: " if cmd else ""
+        self.exit(2, f"skydock: error: {where}{text} (see '{self.prog} --help')\n")
+
+
+def _config_file(text: str) -> str:
+    from skydock.commands.argtypes import input_file
+
+    return input_file("config file")(text)
+
+
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """The common ``--config FILE`` and ``--set key=value`` options."""
-    parser.add_argument("--config", metavar="FILE", help="TOML file with config overrides")
+    parser.add_argument("--config", metavar="FILE", type=_config_file, help="TOML file with config overrides")
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -42,7 +64,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = SkydockArgumentParser(
         prog="skydock",
         description="Autonomous micro-UAV recovery onto a flying carrier: simulate, train, evaluate, analyse logs.",
     )
@@ -61,7 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line already printed), --help or --version
+        return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

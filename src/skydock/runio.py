@@ -11,11 +11,44 @@ from __future__ import annotations
 import json
 import math
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from skydock.errors import SkydockError
+from skydock.errors import InputFileError, SkydockError
+
+_SPECIAL_KINDS = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+)
+
+
+def check_input_file(path: str | Path, what: str) -> Path:
+    """Refuse, before it is opened, an input that is not a readable regular file.
+
+    A FIFO, socket or device would block or never end when read, a folder is not a file;
+    each gives one :class:`~skydock.errors.InputFileError` line naming ``what`` (e.g.
+    ``"policy file"``), the path and the problem. Symbolic links are followed.
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except (FileNotFoundError, NotADirectoryError):
+        raise InputFileError(f"{what} {p} does not exist (no such file)") from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise InputFileError(f"{what} {p}: cannot be read ({reason})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputFileError(f"{what} {p} is a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((name for test, name in _SPECIAL_KINDS if test(st.st_mode)), "not a regular file")
+        raise InputFileError(f"{what} {p} is {kind}, not a regular file; refused before reading")
+    if not os.access(p, os.R_OK):
+        raise InputFileError(f"{what} {p}: cannot be read (permission denied)")
+    return p
 
 
 def _default(o: Any) -> Any:
@@ -53,8 +86,11 @@ def _clean(o: Any) -> Any:
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` via a temporary file and rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise SkydockError(f"cannot write {path} ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -62,6 +98,9 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; results are ordinary files
         os.replace(tmp, path)
+    except OSError as exc:  # disk full, folder removed meanwhile, ...: one line, not a traceback
+        Path(tmp).unlink(missing_ok=True)
+        raise SkydockError(f"cannot write {path} ({exc.strerror or exc})") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -87,11 +126,25 @@ def save_figure_atomic(fig: Any, path: str | Path, dpi: int = 120) -> Path:
 
 
 def prepare_run_dir(path: str | Path, force: bool = False, marker: str = "metrics.json") -> Path:
-    """Create the run folder; refuse to reuse one holding ``marker`` unless ``force``."""
+    """Create the run folder; refuse to reuse one holding ``marker`` unless ``force``.
+
+    The folder must be creatable and writable: a file is created in it and removed, so an
+    output under ``/proc``, on a read-only disk or below a file fails here, before any
+    work, with one :class:`~skydock.errors.SkydockError` line.
+    """
+    if not str(path).strip():  # Path("") would be the current folder
+        raise SkydockError("output folder name is empty; give a folder")
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise SkydockError(f"output path {path} exists and is not a folder")
-    if (path / marker).exists() and not force:
-        raise SkydockError(f"output folder {path} already holds results ({marker}); use --force to overwrite")
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        if path.exists() and not path.is_dir():
+            raise SkydockError(f"output path {path} exists and is not a folder")
+        if (path / marker).exists() and not force:
+            raise SkydockError(f"output folder {path} already holds results ({marker}); use --force to overwrite")
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".skydock-write-probe.", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise SkydockError(f"output folder {path} cannot be created or written ({reason})") from None
     return path

@@ -94,7 +94,7 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
     ("extra", "needle"),
     [
         (["--controllers", "pd,mpc"], "unknown controller 'mpc'"),
-        (["--controllers", ","], "--controllers is empty"),
+        (["--controllers", ","], "--controllers: the list is empty"),
         (["--episodes", "0", "--controllers", "pd"], "--episodes"),
         (["--set", "episode.time_limit_s=-1", "--controllers", "pd"], "episode.time_limit_s"),
     ],

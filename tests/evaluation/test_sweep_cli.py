@@ -59,7 +59,7 @@ def test_sweep_writes_every_file(tmp_path: Path, capsys: pytest.CaptureFixture[s
         (["--param", "gate=true", "--param", "gate=false"], "given twice"),
         (["--param", "dropout:0.1"], "must look like KEY=V1,V2"),
         (["--controllers", "pd,mpc9"], "unknown controller 'mpc9'"),
-        (["--episodes", "0"], "--episodes must be at least 1"),
+        (["--episodes", "0"], "--episodes: 0 is out of range"),
     ],
 )
 def test_bad_arguments_are_one_line(

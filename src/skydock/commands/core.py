@@ -9,8 +9,12 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
+from skydock.commands.argtypes import float_in
 from skydock.config import load_config, parameter_reference, to_toml
 from skydock.runio import write_text_atomic
+
+# Longest timed window of ``skydock bench`` (s): a throughput estimate settles within seconds.
+BENCH_SECONDS_MAX = 600.0
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -42,7 +46,12 @@ def _config(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     p = sub.add_parser("bench", help="measure simulator throughput; prints JSON")
     add_config_arguments(p)
-    p.add_argument("--seconds", type=float, default=1.0, help="length of each timed window (s)")
+    p.add_argument(
+        "--seconds",
+        type=float_in(0.0, BENCH_SECONDS_MAX, lo_open=True),
+        default=1.0,
+        help=f"length of each timed window, at most {BENCH_SECONDS_MAX:g} s (default 1 s)",
+    )
     p.add_argument("--skip-rigid", action="store_true", help="measure the terminal simulator only")
     p.set_defaults(func=_bench)
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from skydock.cli import add_config_arguments
+from skydock.commands.argtypes import config_float, config_int, config_int_from, controller_list, input_file
 from skydock.config import SkydockConfig, load_config, to_toml
 from skydock.controllers.base import Controller
 from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
@@ -340,39 +341,67 @@ def register(sub: Any) -> None:
         help="held-out evaluation of controllers on common episodes; writes metrics.json, episodes.csv, figures, report.md",
     )
     add_config_arguments(p)
-    p.add_argument("--policy", metavar="FILE", help="policy file for the ppo controller (default: the shipped policy)")
-    p.add_argument("--bc-policy", metavar="FILE", help="policy file for the bc controller (default: the shipped one)")
     p.add_argument(
-        "--long-policy", metavar="FILE", help="policy file for the ppo_long controller (default: the shipped one)"
+        "--policy",
+        metavar="FILE",
+        type=input_file("policy file"),
+        help="policy file for the ppo controller (default: the shipped policy)",
+    )
+    p.add_argument(
+        "--bc-policy",
+        metavar="FILE",
+        type=input_file("policy file"),
+        help="policy file for the bc controller (default: the shipped one)",
+    )
+    p.add_argument(
+        "--long-policy",
+        metavar="FILE",
+        type=input_file("policy file"),
+        help="policy file for the ppo_long controller (default: the shipped one)",
     )
     p.add_argument(
         "--pd-gains",
         metavar="FILE",
+        type=input_file("PD gains file"),
         help="PD gains (pd_gains.toml or pd_tuning.json from skydock tune-pd); default: the shipped tuned gains "
         "unless the config sets autonomy.pd",
     )
     p.add_argument(
         "--controllers",
+        type=controller_list,
         default=",".join(CONTROLLER_NAMES),
         help=f"comma-separated controllers to compare (default {','.join(CONTROLLER_NAMES)})",
     )
     p.add_argument(
-        "--episodes", type=int, default=None, help="episodes per controller (default: evaluation.episodes, 2000)"
+        "--episodes",
+        type=config_int("evaluation.episodes"),
+        default=None,
+        help="episodes per controller (default: evaluation.episodes, 2000)",
     )
     p.add_argument(
         "--seed",
-        type=int,
+        type=config_int("evaluation.seed"),
         default=None,
         help="campaign seed, drawn in the held-out seed space (default: evaluation.seed, 0)",
     )
     p.add_argument(
         "--difficulty",
-        type=float,
+        type=config_float("evaluation.difficulty"),
         default=None,
         help="curriculum difficulty of the episodes, 0..1 (default: evaluation.difficulty, 1)",
     )
-    p.add_argument("--batch", type=int, default=DEFAULT_BATCH, help="episodes simulated at once (default %(default)s)")
-    p.add_argument("--traces", type=int, default=6, help="episodes with per-step traces for the figure (default 6)")
+    p.add_argument(
+        "--batch",
+        type=config_int_from("evaluation.episodes", 1),
+        default=DEFAULT_BATCH,
+        help="episodes simulated at once (default %(default)s)",
+    )
+    p.add_argument(
+        "--traces",
+        type=config_int_from("evaluation.episodes", 0),
+        default=6,
+        help="episodes with per-step traces for the figure (default 6)",
+    )
     p.add_argument(
         "--world",
         choices=WORLDS,

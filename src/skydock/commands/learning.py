@@ -9,8 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
+from skydock.commands.argtypes import config_int, config_int_from, input_file
 from skydock.config import SkydockConfig, load_config, to_toml, with_overrides
-from skydock.errors import SkydockError
 from skydock.runio import prepare_run_dir, write_text_atomic
 
 
@@ -46,6 +46,8 @@ def _tune(args: argparse.Namespace) -> int:
     from skydock.learning.tune_pd import tune_pd
 
     cfg = load_config(args.config, args.overrides)
+    if args.seed is not None:
+        cfg = with_overrides(cfg, {"tuning.seed": args.seed})
     if args.world is not None:
         cfg = with_overrides(cfg, {"tuning.world": args.world})
     out = prepare_run_dir(args.out, args.force, marker="pd_tuning.json")
@@ -62,12 +64,6 @@ def _reproduce(args: argparse.Namespace) -> int:
     from skydock.reproduce import reproduce
 
     cfg = load_config(args.config, args.overrides)
-    if args.mission_trials < 0:
-        raise SkydockError(f"--mission-trials must be >= 0, got {args.mission_trials}")
-    if args.compensated_episodes < 0:
-        raise SkydockError(f"--compensated-episodes must be >= 0, got {args.compensated_episodes}")
-    if args.episodes is not None and args.episodes < 1:
-        raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
     out = prepare_run_dir(args.out, args.force, marker="metrics.json")
     summary = reproduce(
         cfg,
@@ -89,7 +85,9 @@ def register(sub: Any) -> None:
     p = sub.add_parser("train", help="behaviour-cloning warm start + PPO, in MuJoCo (default) or the surrogate")
     add_config_arguments(p)
     p.add_argument("--out", required=True, help="run folder")
-    p.add_argument("--seed", type=int, default=None, help="training seed (overrides training.seed)")
+    p.add_argument(
+        "--seed", type=config_int("training.seed"), default=None, help="training seed (overrides training.seed)"
+    )
     p.add_argument(
         "--world",
         choices=("rigid", "terminal"),
@@ -106,6 +104,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--world", choices=("rigid", "terminal"), default=None, help="tuning world (default tuning.world, rigid)"
     )
+    p.add_argument("--seed", type=config_int("tuning.seed"), default=None, help="tuning seed (overrides tuning.seed)")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -116,20 +115,32 @@ def register(sub: Any) -> None:
     )
     add_config_arguments(p)
     p.add_argument("--out", default="runs/reproduce", help="run folder (default runs/reproduce)")
-    p.add_argument("--policy", default=None, help="skip training and evaluate this policy file")
-    p.add_argument("--pd-gains", default=None, help="skip tuning and use these PD gains (pd_gains.toml)")
-    p.add_argument("--episodes", type=int, default=None, help="held-out episodes (default evaluation.episodes)")
+    p.add_argument(
+        "--policy", type=input_file("policy file"), default=None, help="skip training and evaluate this policy file"
+    )
+    p.add_argument(
+        "--pd-gains",
+        type=input_file("PD gains file"),
+        default=None,
+        help="skip tuning and use these PD gains (pd_gains.toml)",
+    )
+    p.add_argument(
+        "--episodes",
+        type=config_int("evaluation.episodes"),
+        default=None,
+        help="held-out episodes (default evaluation.episodes)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--mission-trials",
-        type=int,
+        type=config_int_from("mission.trials", 0),
         default=20,
         help="full missions per outdoor condition in MuJoCo with the trained policy (0: skip; default 20)",
     )
     p.add_argument(
         "--compensated-episodes",
-        type=int,
+        type=config_int_from("evaluation.episodes", 0),
         default=500,
         help="held-out episodes of the same controllers with skydock's latency-compensated estimator, reported "
         "beside the paper's configuration (0: skip; default 500)",

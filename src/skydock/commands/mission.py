@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
+from skydock.commands.argtypes import config_int, input_file
 from skydock.config import load_config, to_toml
 from skydock.errors import SkydockError
 from skydock.mission.config import SCENARIOS
@@ -18,9 +19,9 @@ def _mission(args: argparse.Namespace) -> int:
     from skydock.controllers.registry import make_controller
     from skydock.mission.campaign import InvariantViolationError, run_campaign
 
-    if args.trials < 1:
-        raise SkydockError(f"--trials must be >= 1, got {args.trials}")
     cfg = load_config(args.config, args.overrides)
+    if args.trials is None:
+        args.trials = cfg.mission.trials
     scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
     for s in scenarios:
         cfg.mission.scenario(s)
@@ -63,10 +64,17 @@ def register(sub: Any) -> None:
     )
     add_config_arguments(p)
     p.add_argument("--scenario", choices=(*SCENARIOS, "all"), default="near", help="outdoor condition to simulate")
-    p.add_argument("--trials", type=int, default=100, help="number of randomised missions per scenario")
-    p.add_argument("--seed", type=int, default=0, help="campaign seed (evaluation seed space)")
+    p.add_argument(
+        "--trials",
+        type=config_int("mission.trials"),
+        default=None,
+        help="randomised missions per scenario (default: mission.trials, 100)",
+    )
+    p.add_argument(
+        "--seed", type=config_int("evaluation.seed"), default=0, help="campaign seed (evaluation seed space)"
+    )
     p.add_argument("--controller", default="ppo", help="terminal controller: ppo (shipped policy), pd or teacher")
-    p.add_argument("--policy", type=Path, default=None, help="policy file for --controller ppo")
+    p.add_argument("--policy", type=input_file("policy file"), default=None, help="policy file for --controller ppo")
     p.add_argument("--gps-layout", choices=("v115", "legacy"), default="v115", help="GNSS message layout of the logs")
     p.add_argument("--keep-traces", action="store_true", help="also save each mission's trace (.npz, for render)")
     p.add_argument("--out", type=Path, default=Path("runs/mission"), help="run folder")

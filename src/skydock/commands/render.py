@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from skydock.cli import add_config_arguments
+from skydock.commands.argtypes import config_int, input_file
 from skydock.errors import SkydockError
 
 VIDEO_NAME = "mission.mp4"
@@ -139,9 +140,15 @@ def register(sub: Any) -> None:
         description="Render a mission trace (--trace) or simulate one mission and render it (--scenario).",
     )
     src = p.add_argument_group("source (exactly one)")
-    src.add_argument("--trace", metavar="FILE.npz", help="a saved MissionTrace")
+    src.add_argument("--trace", metavar="FILE.npz", type=input_file("mission trace"), help="a saved MissionTrace")
     src.add_argument("--scenario", metavar="NAME", help="simulate one mission first: " + " | ".join(DEFAULT_SCENARIOS))
-    p.add_argument("--seed", default="0", metavar="N", help="mission seed with --scenario (default 0)")
+    p.add_argument(
+        "--seed",
+        type=config_int("evaluation.seed"),
+        default=0,
+        metavar="N",
+        help="mission seed with --scenario (default 0)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="run folder for mission.mp4 and render.json")
     p.add_argument("--width", default="640", metavar="PX", help="video width, even (default 640)")
     p.add_argument("--height", default="480", metavar="PX", help="video height, even (default 480)")

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
+from skydock.commands.argtypes import config_int, controller_list, input_file
 from skydock.config import SkydockConfig, load_config, to_toml
 from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
 from skydock.errors import SkydockError
@@ -152,12 +153,13 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--controllers",
+        type=controller_list,
         default=None,
         help=f"comma-separated controllers (default: all, {','.join(CONTROLLER_NAMES)})",
     )
     p.add_argument(
         "--episodes",
-        type=int,
+        type=config_int("evaluation.episodes"),
         default=DEFAULT_EPISODES,
         help="episodes per point and controller (default %(default)s)",
     )
@@ -165,11 +167,12 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--pd-gains",
         metavar="FILE",
+        type=input_file("PD gains file"),
         help="PD gains (pd_gains.toml / pd_tuning.json); default: the shipped tuned gains unless the config sets them",
     )
     p.add_argument(
         "--seed",
-        type=int,
+        type=config_int("evaluation.seed"),
         default=None,
         help="campaign seed in the held-out seed space, the same at every point (default: evaluation.seed)",
     )

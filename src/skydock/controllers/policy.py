@@ -17,7 +17,9 @@ and the problem.
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -27,7 +29,7 @@ import numpy as np
 
 from skydock.autonomy.observation import OBS_DIM, OBS_NAMES
 from skydock.errors import InputFileError
-from skydock.runio import write_bytes_atomic
+from skydock.runio import check_input_file, write_bytes_atomic
 
 FORMAT = "skydock-mlp-policy"
 VERSION = 1
@@ -94,8 +96,6 @@ class MLPPolicy:
             **{k: v for k, v in self.meta.items() if k not in {"format", "version", "obs_names", "action_names"}},
         }
         arrays["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
-        import io
-
         buf = io.BytesIO()
         # an .npz archive (what np.savez writes) with a fixed entry time, so the same policy gives the same bytes
         with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
@@ -123,57 +123,178 @@ def _check_shapes(weights: list[tuple[np.ndarray, np.ndarray]], where: str) -> N
         raise InputFileError(f"policy file {where}: outputs {prev} actions, expected {len(ACTION_NAMES)}")
 
 
-def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
-    """Load and validate a policy file written by :meth:`MLPPolicy.save`."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputFileError(f"policy file {p} does not exist")
+# Limits of a policy file (skydock's choice): the shipped ones are ~100 KB with 3 layers.
+MAX_POLICY_BYTES = 64 * 2**20
+MAX_LAYERS = 64
+
+
+def _read_npy(raw: bytes, where: str, key: str) -> np.ndarray:
+    """One ``.npy`` member, its header checked against its size before any array is allocated."""
+    fp = io.BytesIO(raw)
     try:
-        with np.load(p, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise InputFileError(f"policy file {p} is not a readable skydock policy (.npz): {exc}") from None
+        version = np.lib.format.read_magic(fp)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(fp)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(fp)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+    except Exception as exc:  # numpy raises ValueError, SyntaxError, ... on a damaged header
+        raise InputFileError(f"policy file {where}: array {key} has a damaged header ({_first_line(exc)})") from None
+    if dtype.hasobject:
+        raise InputFileError(f"policy file {where}: array {key} holds Python objects, not numbers")
+    need = math.prod(shape) * dtype.itemsize
+    if need != len(raw) - fp.tell():
+        raise InputFileError(
+            f"policy file {where}: array {key} declares shape {shape} ({need} bytes) but holds "
+            f"{len(raw) - fp.tell()} bytes (truncated or damaged)"
+        )
+    try:
+        return np.asarray(np.lib.format.read_array(io.BytesIO(raw), allow_pickle=False))
+    except Exception as exc:
+        raise InputFileError(f"policy file {where}: array {key} cannot be read ({_first_line(exc)})") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _read_archive(p: Path) -> dict[str, np.ndarray]:
+    """The arrays of a policy ``.npz`` (a zip of ``.npy`` members), every failure an :class:`InputFileError`."""
+    check_input_file(p, "policy file")
+    size = p.stat().st_size
+    if size > MAX_POLICY_BYTES:
+        raise InputFileError(f"policy file {p} is {size} bytes; a policy file is at most {MAX_POLICY_BYTES} bytes")
+    try:
+        blob = p.read_bytes()
+    except OSError as exc:
+        raise InputFileError(f"policy file {p} cannot be read ({exc.strerror or exc})") from None
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        with zipfile.ZipFile(io.BytesIO(blob)) as zf:
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    continue
+                key = info.filename[: -len(".npy")]
+                if info.file_size > MAX_POLICY_BYTES:
+                    raise InputFileError(f"policy file {p}: array {key} claims {info.file_size} bytes")
+                with zf.open(info) as fh:
+                    raw = fh.read(MAX_POLICY_BYTES + 1)
+                if len(raw) > MAX_POLICY_BYTES:
+                    raise InputFileError(f"policy file {p}: array {key} is larger than {MAX_POLICY_BYTES} bytes")
+                arrays[key] = _read_npy(raw, str(p), key)
+    except InputFileError:
+        raise
+    except Exception as exc:  # BadZipFile, zlib.error, EOFError, NotImplementedError, ... on damaged archives
+        raise InputFileError(f"policy file {p} is not a readable skydock policy (.npz): {_first_line(exc)}") from None
+    return arrays
+
+
+def _real_array(a: np.ndarray, where: str, key: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``a`` as finite float32 (what the runtime computes in), or an :class:`InputFileError`."""
+    if a.dtype.kind != "f":
+        raise InputFileError(f"policy file {where}: {key} has dtype {a.dtype}; expected real floating-point numbers")
+    if shape is not None and a.shape != shape:
+        raise InputFileError(f"policy file {where}: {key} has shape {a.shape}, expected {shape}")
+    with np.errstate(over="ignore"):
+        a32 = a.astype(np.float32)
+    if not np.isfinite(a32).all():
+        bad = int(np.size(a32) - np.count_nonzero(np.isfinite(a32)))
+        raise InputFileError(
+            f"policy file {where}: {key} holds {bad} non-finite value(s) (NaN, inf, or beyond float32's range)"
+        )
+    return a32
+
+
+def _check_meta(meta: Any, where: str) -> tuple[int, str]:
+    """Validate the meta entry; returns (layers, activation)."""
+    if not isinstance(meta, dict):
+        raise InputFileError(f"policy file {where}: 'meta' is a JSON {type(meta).__name__}, expected an object")
+    if meta.get("format") != FORMAT:
+        raise InputFileError(f"policy file {where} has format {meta.get('format')!r}, expected {FORMAT!r}")
+    version = meta.get("version")
+    if type(version) is not int or version != VERSION:
+        raise InputFileError(f"policy file {where} has version {version!r}, this build reads {VERSION}")
+    obs_names = meta.get("obs_names")
+    if not isinstance(obs_names, list) or tuple(obs_names) != OBS_NAMES:
+        raise InputFileError(
+            f"policy file {where} was trained on observation layout {obs_names!r}, this build uses {list(OBS_NAMES)}"
+        )
+    action_names = meta.get("action_names")
+    if not isinstance(action_names, list) or tuple(action_names) != ACTION_NAMES:
+        raise InputFileError(f"policy file {where} has action layout {action_names!r}, expected {list(ACTION_NAMES)}")
+    layers = meta.get("layers")
+    if type(layers) is not int or not 1 <= layers <= MAX_LAYERS:
+        raise InputFileError(
+            f"policy file {where}: meta 'layers' is {layers!r}; expected an integer in [1, {MAX_LAYERS}]"
+        )
+    activation = meta.get("activation", "tanh")
+    if not isinstance(activation, str) or activation not in _ACTIVATIONS:
+        raise InputFileError(
+            f"policy file {where}: unknown activation {activation!r}; this build knows {', '.join(_ACTIVATIONS)}"
+        )
+    return layers, activation
+
+
+def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
+    """Load and validate a policy file written by :meth:`MLPPolicy.save`.
+
+    Checked: the archive and each array's header; ``meta`` is a JSON object with this build's
+    format, version, observation and action layout, ``layers`` an integer and a known
+    ``activation``; every array real floating point, finite in float32, of the right shape;
+    ``obs_mean`` and ``obs_std`` together, ``obs_std > 0``; the policy's actions finite.
+    """
+    p = Path(path)
+    data = _read_archive(p)
     if "meta" not in data:
         raise InputFileError(f"policy file {p} has no 'meta' entry; not a skydock policy")
+    raw_meta = data["meta"]
+    if raw_meta.dtype != np.uint8 or raw_meta.ndim != 1:
+        raise InputFileError(f"policy file {p} has an unreadable 'meta' entry (not JSON bytes)")
     try:
-        meta = json.loads(bytes(data["meta"].astype(np.uint8)).decode("utf-8"))
-    except (ValueError, UnicodeDecodeError):
+        meta = json.loads(raw_meta.tobytes().decode("utf-8"))
+    except (ValueError, UnicodeDecodeError, RecursionError):
         raise InputFileError(f"policy file {p} has an unreadable 'meta' entry") from None
-    if meta.get("format") != FORMAT:
-        raise InputFileError(f"policy file {p} has format {meta.get('format')!r}, expected {FORMAT!r}")
-    if meta.get("version") != VERSION:
-        raise InputFileError(f"policy file {p} has version {meta.get('version')!r}, this build reads {VERSION}")
-    if tuple(meta.get("obs_names", ())) != OBS_NAMES:
-        raise InputFileError(
-            f"policy file {p} was trained on observation layout {meta.get('obs_names')}, this build uses {list(OBS_NAMES)}"
-        )
-    if tuple(meta.get("action_names", ())) != ACTION_NAMES:
-        raise InputFileError(
-            f"policy file {p} has action layout {meta.get('action_names')}, expected {list(ACTION_NAMES)}"
-        )
-    n_layers = int(meta.get("layers", 0))
+    n_layers, activation = _check_meta(meta, str(p))
+    extra = sorted(k for k in data if k[:1] in "Wb" and k[1:].isdigit() and int(k[1:]) >= n_layers)
+    if extra:
+        raise InputFileError(f"policy file {p} holds {', '.join(extra)} but its meta says {n_layers} layers")
     try:
-        weights = [(data[f"W{i}"], data[f"b{i}"]) for i in range(n_layers)]
+        raw_weights = [(data[f"W{i}"], data[f"b{i}"]) for i in range(n_layers)]
     except KeyError as exc:
         raise InputFileError(f"policy file {p} is missing array {exc.args[0]}") from None
+    weights = [
+        (_real_array(W, str(p), f"W{i}"), _real_array(b, str(p), f"b{i}")) for i, (W, b) in enumerate(raw_weights)
+    ]
     _check_shapes(weights, str(p))
-    for key in ("obs_mean", "obs_std"):
-        if key in data and data[key].shape != (OBS_DIM,):
-            raise InputFileError(f"policy file {p}: {key} has shape {data[key].shape}, expected ({OBS_DIM},)")
-    if "obs_std" in data and not np.all(data["obs_std"] > 0):
-        raise InputFileError(f"policy file {p}: obs_std must be positive")
-    for W, b in weights:
-        if not (np.isfinite(W).all() and np.isfinite(b).all()):
-            raise InputFileError(f"policy file {p} contains non-finite weights")
-    return MLPPolicy(
-        weights,
-        activation=str(meta.get("activation", "tanh")),
-        obs_mean=data.get("obs_mean"),
-        obs_std=data.get("obs_std"),
-        log_std=data.get("log_std"),
-        meta=meta,
-        name=name,
+    if ("obs_mean" in data) != ("obs_std" in data):
+        raise InputFileError(f"policy file {p} has only one of obs_mean / obs_std; the normalisation needs both")
+    obs_mean = obs_std = log_std = None
+    if "obs_mean" in data:
+        obs_mean = _real_array(data["obs_mean"], str(p), "obs_mean", (OBS_DIM,))
+        obs_std = _real_array(data["obs_std"], str(p), "obs_std", (OBS_DIM,))
+        if not np.all(obs_std > 0):
+            raise InputFileError(f"policy file {p}: obs_std must be positive (got min {float(obs_std.min()):g})")
+    if "log_std" in data:
+        log_std = _real_array(data["log_std"], str(p), "log_std", (len(ACTION_NAMES),))
+    policy = MLPPolicy(
+        weights, activation=activation, obs_mean=obs_mean, obs_std=obs_std, log_std=log_std, meta=meta, name=name
     )
+    _check_actions(policy, str(p))
+    return policy
+
+
+def _check_actions(policy: MLPPolicy, where: str) -> None:
+    """The policy's actions on seeded observations around its normalisation point must be finite."""
+    g = np.random.default_rng(0)
+    centre = np.zeros(OBS_DIM, np.float32) if policy.obs_mean is None else policy.obs_mean
+    scale = np.ones(OBS_DIM, np.float32) if policy.obs_std is None else policy.obs_std
+    obs = centre + scale * g.normal(0.0, 1.0, (64, OBS_DIM)).astype(np.float32)
+    with np.errstate(all="ignore"):
+        act = policy.act(np.vstack([centre[None], obs]))
+    if not np.isfinite(act).all():
+        raise InputFileError(f"policy file {where}: the network gives non-finite actions (weights overflow float32)")
 
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "data" / "policies"

@@ -26,12 +26,14 @@ def resolve_config(config_path: str | None, overrides: list[str]) -> tuple[Field
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     from skydock.fieldlog.analysis import analyze, write_outputs
+    from skydock.fieldlog.reader import check_distinct_logs
     from skydock.runio import prepare_run_dir
 
     overrides = list(args.overrides)
     if args.labels:
         overrides.append(f"{SECTION}.events.labels={args.labels}")
     cfg, toml_text = resolve_config(args.config, overrides)
+    check_distinct_logs(args.carrier, args.child)  # a log paired with itself (or a copy) is refused
     out = prepare_run_dir(args.out, args.force)
     try:
         res = analyze(args.carrier, args.child, cfg)

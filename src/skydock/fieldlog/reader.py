@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import stat
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ import numpy as np
 from skydock.errors import InputFileError
 from skydock.fieldlog import px4_topics
 from skydock.fieldlog.config import FieldLogConfig
+from skydock.runio import check_input_file
 
 GPS_TOPICS = ("vehicle_gps_position", "sensor_gps")
 THRUST_TOPICS = ("vehicle_thrust_setpoint", "actuator_motors", "actuator_controls_0", "actuator_outputs")
@@ -433,10 +435,42 @@ def _crop(log: VehicleLog) -> None:
 # ---------------------------------------------------------------------------- entry point
 
 
+def check_distinct_logs(carrier: str | Path, child: str | Path | None) -> None:
+    """Refuse a trial whose child log is the carrier log: the same file, or a copy of the same bytes.
+
+    Only two regular files are compared (anything else is left to :func:`read_log` to report,
+    unopened); nothing is read when the sizes differ.
+    """
+    if child is None:
+        return
+    c, ch = Path(carrier), Path(child)
+    try:
+        sc, sch = c.stat(), ch.stat()
+    except (OSError, ValueError):
+        return
+    if not (stat.S_ISREG(sc.st_mode) and stat.S_ISREG(sch.st_mode)):
+        return
+    if (sc.st_dev, sc.st_ino) == (sch.st_dev, sch.st_ino):
+        raise InputFileError(f"child log {ch} is the carrier log {c} (the same file); give each vehicle's own log")
+    try:
+        same = sc.st_size == sch.st_size and c.read_bytes() == ch.read_bytes()
+    except OSError:
+        return
+    if same:
+        raise InputFileError(
+            f"child log {ch} has the same content as the carrier log {c} (a copy); give each vehicle's own log"
+        )
+
+
 def read_log(path: str | Path, role: str, cfg: FieldLogConfig) -> VehicleLog:
     """Read one ULog file; raise :class:`InputFileError` if nothing usable can be read."""
     path = Path(path)
     where = f"{role} log {path}"
+    if path.exists():  # a FIFO, socket or device is refused before it is opened
+        try:
+            check_input_file(path, f"{role} log")
+        except InputFileError as exc:
+            raise InputFileError(f"{where}: {str(exc).removeprefix(where).lstrip(': ')}") from None
     try:
         data = path.read_bytes()
     except IsADirectoryError:

@@ -300,6 +300,14 @@ class MissionConfig:
         doc="Grid spacing of the missions simulated together in one MuJoCo model (far beyond any sortie).",
     )
     batch: int = param(50, unit="-", lo=1, hi=512, doc="Missions simulated together in one model.")
+    trials: int = param(
+        100,
+        unit="missions",
+        lo=1,
+        hi=100_000,
+        doc="Randomised missions per scenario of a campaign (`skydock mission --trials`; its range is the allowed "
+        "range of the option: 100,000 missions are days of MuJoCo time).",
+    )
     trace_hz: float = param(20.0, unit="Hz", lo=1.0, hi=20.0, doc="Sample rate of the recorded trace and logs.")
     child_disc_radius_m: float = param(
         0.2, unit="m", lo=0.02, hi=1.0, doc="Radius of the child's underside seen by the carrier's upward range sensor."
