@@ -42,6 +42,8 @@ def _relu(x: np.ndarray) -> np.ndarray:
 
 _ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"tanh": np.tanh, "relu": _relu}
 
+ACT_BLOCK_ROWS = 64  # rows per fixed-shape matrix product in MLPPolicy.act (batch-invariant results)
+
 
 class MLPPolicy:
     """Deterministic MLP policy: observation (N, 12) -> action mean clipped to [-1, 1] (N, 3)."""
@@ -68,14 +70,28 @@ class MLPPolicy:
         _check_shapes(self.weights, "<in memory>")
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """Action means (N, 3) for observations (N, 12); each row's result is independent of the batch.
+
+        BLAS picks its kernels (and so the order of a dot product's additions) by matrix size,
+        so ``x @ W`` gives a row different last bits in batches of different sizes. The rows go
+        through the layers in blocks of :data:`ACT_BLOCK_ROWS` (zero-padded), one fixed-shape
+        product per block, so an episode's actions do not depend on the batch it runs in.
+        """
         x = np.asarray(obs, dtype=np.float32)
+        n = x.shape[0]
         if self.obs_mean is not None and self.obs_std is not None:
             x = (x - self.obs_mean) / self.obs_std
+        B = ACT_BLOCK_ROWS
+        m = -(-n // B) * B
+        if m != n:
+            x = np.concatenate([x, np.zeros((m - n, x.shape[1]), dtype=np.float32)])
+        x = x.reshape(m // B, B, x.shape[1])
         f = _ACTIVATIONS[self.activation]
         for W, b in self.weights[:-1]:
-            x = f(x @ W + b)
+            x = f(np.matmul(x, W) + b)
         W, b = self.weights[-1]
-        return np.clip(x @ W + b, -1.0, 1.0)
+        out = np.clip(np.matmul(x, W) + b, -1.0, 1.0).reshape(m, W.shape[1])
+        return out[:n] if m != n else out
 
     def save(self, path: str | Path) -> Path:
         """Write the policy file atomically."""
@@ -126,6 +142,9 @@ def _check_shapes(weights: list[tuple[np.ndarray, np.ndarray]], where: str) -> N
 # Limits of a policy file (skydock's choice): the shipped ones are ~100 KB with 3 layers.
 MAX_POLICY_BYTES = 64 * 2**20
 MAX_LAYERS = 64
+# Smallest obs_std a policy file may hold: observations are O(1) quantities, a smaller std would
+# amplify them past 1e6 (training floors it at 0.05, see learning/normalization.py).
+OBS_STD_MIN = 1e-6
 
 
 def _read_npy(raw: bytes, where: str, key: str) -> np.ndarray:
@@ -243,7 +262,7 @@ def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
     Checked: the archive and each array's header; ``meta`` is a JSON object with this build's
     format, version, observation and action layout, ``layers`` an integer and a known
     ``activation``; every array real floating point, finite in float32, of the right shape;
-    ``obs_mean`` and ``obs_std`` together, ``obs_std > 0``; the policy's actions finite.
+    ``obs_mean`` and ``obs_std`` together, ``obs_std >= OBS_STD_MIN``; the policy's actions finite.
     """
     p = Path(path)
     data = _read_archive(p)
@@ -274,8 +293,10 @@ def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
     if "obs_mean" in data:
         obs_mean = _real_array(data["obs_mean"], str(p), "obs_mean", (OBS_DIM,))
         obs_std = _real_array(data["obs_std"], str(p), "obs_std", (OBS_DIM,))
-        if not np.all(obs_std > 0):
-            raise InputFileError(f"policy file {p}: obs_std must be positive (got min {float(obs_std.min()):g})")
+        if not np.all(obs_std >= OBS_STD_MIN):
+            raise InputFileError(
+                f"policy file {p}: obs_std must be positive, at least {OBS_STD_MIN:g} (got min {float(obs_std.min()):g})"
+            )
     if "log_std" in data:
         log_std = _real_array(data["log_std"], str(p), "log_std", (len(ACTION_NAMES),))
     policy = MLPPolicy(
@@ -286,15 +307,21 @@ def load_policy(path: str | Path, name: str = "ppo") -> MLPPolicy:
 
 
 def _check_actions(policy: MLPPolicy, where: str) -> None:
-    """The policy's actions on seeded observations around its normalisation point must be finite."""
-    g = np.random.default_rng(0)
+    """The policy's actions must be finite at the zero observation, its normalisation point and 1 and 3
+    standard deviations away (all components together, and each alone): finite weights can still
+    overflow float32 (inf - inf)."""
     centre = np.zeros(OBS_DIM, np.float32) if policy.obs_mean is None else policy.obs_mean
     scale = np.ones(OBS_DIM, np.float32) if policy.obs_std is None else policy.obs_std
-    obs = centre + scale * g.normal(0.0, 1.0, (64, OBS_DIM)).astype(np.float32)
+    eye = np.eye(OBS_DIM, dtype=np.float32)
+    ones = np.ones((1, OBS_DIM), np.float32)
+    steps = np.vstack([np.zeros((1, OBS_DIM), np.float32), ones, -ones, 3 * ones, -3 * ones, 3 * eye, -3 * eye])
+    obs = np.vstack([np.zeros((1, OBS_DIM), np.float32), centre + scale * steps])
     with np.errstate(all="ignore"):
-        act = policy.act(np.vstack([centre[None], obs]))
+        act = policy.act(obs)
     if not np.isfinite(act).all():
-        raise InputFileError(f"policy file {where}: the network gives non-finite actions (weights overflow float32)")
+        raise InputFileError(
+            f"policy file {where}: the network gives non-finite actions (its weights overflow float32)"
+        )
 
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "data" / "policies"
