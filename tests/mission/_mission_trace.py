@@ -12,6 +12,12 @@ the thrust falls by 1.9 / 15.9 at release and rises by 1.9 / 14 at docking.
 
 ``redock=False``: two failed terminal attempts (ABORT_CLIMB), SAFE_HOLD from 100 s with the
 child hovering; the carrier descends alone from 100 s.
+
+``retry=True``: the retried mission of issue 11 (two terminal attempts that both reach the deck).
+Terminal from 62 s; the child touches down at 69 s (VERIFY) and its motors stop, docking is not
+confirmed and it lifts off at 73 s (ABORT_CLIMB, motors restart), climbs to 2.5 m, the second
+attempt starts at 76 s and touches down at 81.5 s (VERIFY), verified at 83.5 s (DESCENT); the
+stack descends from 96 s and lands at 108 s as in the nominal mission.
 """
 
 from __future__ import annotations
@@ -38,6 +44,9 @@ EXCURSION_EN_M = (28.0, -22.0)
 RELEASE_S = 20.0  # latch opens: RELEASE
 CONTACT_S = 89.5  # child on the deck: VERIFY
 VERIFIED_S = 91.5  # docking verified: DESCENT
+RETRY_CONTACTS_S = (69.0, 81.5)  # retry=True: touchdowns (VERIFY entries)
+RETRY_LIFTOFF_S = 73.0  # retry=True: the first touchdown's abort (ABORT_CLIMB), motors restart
+RETRY_VERIFIED_S = 83.5  # retry=True: docking verified (DESCENT)
 UTC_START_US = 1_718_000_000_000_000
 META: dict[str, Any] = {
     "origin_lat_deg": 36.3720,
@@ -115,9 +124,12 @@ def _transitions(t: np.ndarray, phase: np.ndarray, vehicle: str) -> list[PhaseTr
     ]
 
 
-def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
-    """The test mission (see the module docstring)."""
+def make_trace(redock: bool = True, seed: int = 5, *, retry: bool = False) -> MissionTrace:
+    """The test mission (see the module docstring); ``retry`` needs ``redock``."""
+    assert redock or not retry
     rng = np.random.default_rng(seed)
+    contact_s = RETRY_CONTACTS_S[1] if retry else CONTACT_S
+    verified_s = RETRY_VERIFIED_S if retry else VERIFIED_S
     t = np.arange(0.0, DURATION_S, DT_S)
     n = t.size
     z0 = Z_CARRIER_REST_M
@@ -137,8 +149,23 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
     c_xy = _path(t, [(30.0, (0.0, 0.0)), (45.0, CARRIER_MOVE_EN_M)])
     p_c = np.column_stack([c_xy, c_z])
     # child relative to the carrier while not seated
-    if redock:
+    if retry:
+        c1, c2 = RETRY_CONTACTS_S
         rel_knots: list[tuple[float, Any]] = [
+            (RELEASE_S + 0.5, (0.0, 0.0, SEAT_M)),
+            (24.0, (0.0, 0.0, SEAT_M + 3.0)),
+            (36.0, (*EXCURSION_EN_M, 4.0)),
+            (52.0, (*EXCURSION_EN_M, 4.0)),
+            (62.0, (0.0, 0.0, 3.0)),
+            (66.0, (0.0, 0.0, 2.0)),
+            (c1, (0.0, 0.0, SEAT_M)),
+            (RETRY_LIFTOFF_S, (0.0, 0.0, SEAT_M)),
+            (76.0, (0.0, 0.0, 2.5)),
+            (78.0, (0.0, 0.0, 2.0)),
+            (c2, (0.0, 0.0, SEAT_M)),
+        ]
+    elif redock:
+        rel_knots = [
             (RELEASE_S + 0.5, (0.0, 0.0, SEAT_M)),
             (24.0, (0.0, 0.0, SEAT_M + 3.0)),
             (36.0, (*EXCURSION_EN_M, 4.0)),
@@ -162,7 +189,9 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
     rel = _path(t, rel_knots)
     seated = t < RELEASE_S + 0.5
     if redock:
-        seated |= t >= CONTACT_S
+        seated |= t >= contact_s
+    if retry:
+        seated |= (t >= RETRY_CONTACTS_S[0]) & (t < RETRY_LIFTOFF_S)
     p_ch = p_c + np.where(seated[:, None], np.array([0.0, 0.0, SEAT_M]), rel)
     if not redock:  # SAFE_HOLD: the child holds where it is while the carrier lands
         k_hold = t >= 98.0
@@ -178,8 +207,13 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
         (t >= RELEASE_S) & (t < RELEASE_S + 0.5), _ramp(t, RELEASE_S, RELEASE_S + 0.5, IDLE, HOVER_CHILD), t_ch
     )
     if redock:
-        t_ch = np.where(t >= CONTACT_S, _ramp(t, CONTACT_S, CONTACT_S + 0.5, HOVER_CHILD, IDLE), t_ch)
-        ch_armed &= t < CONTACT_S + 1.0
+        t_ch = np.where(t >= contact_s, _ramp(t, contact_s, contact_s + 0.5, HOVER_CHILD, IDLE), t_ch)
+        ch_armed &= t < contact_s + 1.0
+    if retry:  # first touchdown: spool down, motors stop; restart at the abort and spool up
+        c1, lift = RETRY_CONTACTS_S[0], RETRY_LIFTOFF_S
+        t_ch = np.where((t >= c1) & (t < lift), _ramp(t, c1, c1 + 0.5, HOVER_CHILD, IDLE), t_ch)
+        t_ch = np.where((t >= lift) & (t < lift + 0.5), _ramp(t, lift, lift + 0.5, IDLE, HOVER_CHILD), t_ch)
+        ch_armed &= ~((t >= c1 + 1.0) & (t < lift))
     t_ch = np.where(ch_armed, t_ch, 0.0)
     # share of the child's weight on the carrier's deck
     share = np.where(seated, np.clip(1.0 - t_ch / HOVER_CHILD, 0.0, 1.0), 0.0)
@@ -216,7 +250,15 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
         (52.0, Phase.RETURN),
         (70.0, Phase.TERMINAL),
     ]
-    if redock:
+    if retry:
+        c1, c2 = RETRY_CONTACTS_S
+        spans_ch[-1] = (62.0, Phase.TERMINAL)
+        spans_c = [*spans_ch, (c1, Phase.VERIFY), (RETRY_LIFTOFF_S, Phase.TERMINAL)]
+        spans_ch += [(c1, Phase.VERIFY), (RETRY_LIFTOFF_S, Phase.ABORT_CLIMB), (76.0, Phase.TERMINAL)]
+        tail = [(c2, Phase.VERIFY), (verified_s, Phase.DESCENT), (108.5, Phase.LANDED)]
+        spans_ch += tail
+        spans_c += tail
+    elif redock:
         spans_ch += [(CONTACT_S, Phase.VERIFY), (VERIFIED_S, Phase.DESCENT), (108.5, Phase.LANDED)]
         spans_c = list(spans_ch)
     else:
@@ -231,12 +273,16 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
     attempt = np.zeros(n, dtype=np.int64)
     attempt[t >= 70.0] = 1
     gate = (t >= 80.0) & (t < CONTACT_S)
+    if retry:
+        attempt[t >= 62.0] = 1
+        attempt[t >= 76.0] = 2
+        gate = ((t >= 66.0) & (t < RETRY_CONTACTS_S[0])) | ((t >= 78.0) & (t < contact_s))
     if not redock:
         attempt[t >= 84.0] = 2
         gate = np.zeros(n, dtype=bool)
-    q_child = seated & (t >= CONTACT_S) if redock else np.zeros(n, dtype=bool)
-    q_carrier = (t >= CONTACT_S + 0.1) & q_child
-    q_dock = t >= VERIFIED_S if redock else np.zeros(n, dtype=bool)
+    q_child = seated & (t >= contact_s) if redock else np.zeros(n, dtype=bool)
+    q_carrier = (t >= contact_s + 0.1) & q_child
+    q_dock = t >= verified_s if redock else np.zeros(n, dtype=bool)
 
     def vehicle(p: np.ndarray, v: np.ndarray, q: np.ndarray, motors: np.ndarray, armed: np.ndarray, **kw: Any) -> Any:
         rtk = p + rng.normal(0.0, 1.0, p.shape) * np.array([0.01, 0.01, 0.02])
@@ -270,7 +316,7 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
             "link_up": np.ones(n, dtype=bool),
             "attempt": attempt,
         },
-        meta=dict(META, redock=redock),
+        meta=dict(META, redock=redock, retry=retry, contact_s=contact_s),
     )
     trace.check()
     return trace
@@ -279,7 +325,8 @@ def make_trace(redock: bool = True, seed: int = 5) -> MissionTrace:
 def truth(trace: MissionTrace) -> dict[str, float]:
     """Ground truth of the metrics from the trace (between latch opening and docking contact)."""
     t, pc, pch = trace.t_s, trace.carrier.p_W_m, trace.child.p_W_m
-    end = CONTACT_S if trace.meta.get("redock", True) else t[-1]
+    contact_s = float(trace.meta.get("contact_s", CONTACT_S))
+    end = contact_s if trace.meta.get("redock", True) else t[-1]
     k = (t >= RELEASE_S) & (t <= end)
     sep = np.hypot(pch[:, 0] - pc[:, 0], pch[:, 1] - pc[:, 1])
     agl = pc[:, 2] - pc[0, 2]
@@ -288,6 +335,6 @@ def truth(trace: MissionTrace) -> dict[str, float]:
         "carrier_agl_at_deployment_m": float(np.interp(RELEASE_S, t, agl)),
         "post_deployment_max_agl_m": float(agl[k].max()),
         "carrier_displacement_m": float(
-            np.hypot(*(pc[np.searchsorted(t, CONTACT_S), :2] - pc[np.searchsorted(t, RELEASE_S), :2]))
+            np.hypot(*(pc[np.searchsorted(t, contact_s), :2] - pc[np.searchsorted(t, RELEASE_S), :2]))
         ),
     }

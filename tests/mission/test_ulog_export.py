@@ -19,6 +19,7 @@ import pymap3d
 import pytest
 from pyulog import ULog
 
+from skydock.autonomy.mission import Phase
 from skydock.errors import InputFileError
 from skydock.fieldlog import px4_topics
 from skydock.fieldlog.config import FieldLogConfig
@@ -29,12 +30,25 @@ from skydock.mission.ulog_export import (
     EARTH_FIELD_NED_GA,
     GPS_RATE_HZ,
     analyze_mission_logs,
+    supervisor_disagreements,
     write_mission_logs,
 )
 from skydock.rotations import quat_flu_enu_to_frd_ned, yaw_ned_rad
 from skydock.rotations import quat_to_rotmat as quat_to_rot
 
-from ._mission_trace import CONTACT_S, META, RELEASE_S, UTC_START_US, VERIFIED_S, make_trace, quat_from_yaw, truth
+from ._mission_trace import (
+    CONTACT_S,
+    META,
+    RELEASE_S,
+    RETRY_CONTACTS_S,
+    RETRY_LIFTOFF_S,
+    RETRY_VERIFIED_S,
+    UTC_START_US,
+    VERIFIED_S,
+    make_trace,
+    quat_from_yaw,
+    truth,
+)
 
 CFG = FieldLogConfig()
 T_EVENT_S, SEP_M, ALT_M = 1.0, 0.5, 0.2
@@ -303,6 +317,52 @@ def test_mission_without_redocking(tmp_path: Path) -> None:
     assert res["max_horizontal_separation_m"] == pytest.approx(truth(tr)["max_horizontal_separation_m"], abs=SEP_M)
     assert res["phase_terminal_attempts"] == 2 and res["phase_mission_complete"] is False
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t7_carrier.ulg", "t7_child.ulg"]
+
+
+def test_retried_mission_reports_docking_at_the_second_touchdown(tmp_path: Path) -> None:
+    """Issue 11's retried mission: touchdown at 69 s, motors stop, lift-off at 73 s, docking at 81.5 s."""
+    tr = make_trace(retry=True)
+    c1, c2 = RETRY_CONTACTS_S
+    res = analyze_mission_logs(*write_mission_logs(tr, tmp_path), CFG)
+    assert res["mission_success"] is True and res["redocking"] is True
+    assert res["release_t_s"] == pytest.approx(RELEASE_S, abs=T_EVENT_S)
+    assert res["docking_t_s"] == pytest.approx(c2, abs=T_EVENT_S)  # not the first touchdown
+    assert res["docking_confirmed"] is True
+    assert res["independent_flight_s"] == pytest.approx(c2 - RELEASE_S, abs=T_EVENT_S)
+    assert res["max_horizontal_separation_m"] == pytest.approx(truth(tr)["max_horizontal_separation_m"], abs=SEP_M)
+    assert res["carrier_displacement_m"] == pytest.approx(truth(tr)["carrier_displacement_m"], abs=ALT_M)
+    att = res["attempts"]
+    assert [a["outcome"] for a in att] == ["aborted", "docked"]
+    assert [a["touchdown_t_s"] for a in att] == pytest.approx([c1, c2], abs=T_EVENT_S)
+    assert att[0]["liftoff_t_s"] == pytest.approx(RETRY_LIFTOFF_S, abs=T_EVENT_S)
+    assert "child motors restart" in att[0]["liftoff_detected_by"]
+    assert att[0]["touchdown_confirmed"] and att[1]["touchdown_confirmed"]
+    assert res["docking_attempts"] == 2 and res["aborted_docking_attempts"] == 1
+    # per attempt against the supervisor's VERIFY entries: both touchdowns and outcomes agree
+    agreement = res["attempt_agreement"]
+    assert agreement["agree"] is True and agreement["reference_touchdowns"] == 2
+    assert [p["reference"]["outcome"] for p in agreement["pairs"]] == ["aborted", "docked"]
+    assert agreement["pairs"][0]["reference"]["liftoff_t_s"] == pytest.approx(RETRY_LIFTOFF_S, abs=1e-3)
+    assert supervisor_disagreements(res, True) == []
+    assert res["docking_verified_phase_t_s"] == pytest.approx(RETRY_VERIFIED_S, abs=1e-3)
+    assert res["phase_terminal_attempts"] == 2
+
+
+def test_attempt_disagreement_with_the_supervisor_is_reported(tmp_path: Path) -> None:
+    """A supervisor record that missed the first touchdown (no VERIFY at 69 s) disagrees with the logs."""
+    tr = make_trace(retry=True)
+    c1 = RETRY_CONTACTS_S[0]
+    hide = (tr.t_s >= c1) & (tr.t_s < RETRY_LIFTOFF_S)
+    for v in (tr.child, tr.carrier):
+        v.phase[hide] = int(Phase.TERMINAL)
+    tr.transitions = [x for x in tr.transitions if not (c1 - 1e-6 <= x.t_s < RETRY_LIFTOFF_S + 1e-6)]
+    res = analyze_mission_logs(*write_mission_logs(tr, tmp_path), CFG)
+    assert res["mission_success"] is True  # the outcome alone agrees ...
+    agreement = res["attempt_agreement"]
+    assert agreement["agree"] is False and agreement["log_touchdowns"] == 2 and agreement["reference_touchdowns"] == 1
+    lines = supervisor_disagreements(res, True)
+    assert len(lines) == 1 and "(aborted) has no reference touchdown" in lines[0]  # ... the attempts do not
+    assert supervisor_disagreements(res, False)[0].startswith("mission success True from the logs")
 
 
 @pytest.mark.parametrize(

@@ -269,6 +269,45 @@ class EventsConfig(_Validated):
     confirm_window_s: float = param(
         20.0, unit="s", lo=0.5, hi=3600.0, doc="Window after release in which the separation must grow."
     )
+    child_motor_stopped_max: float = param(
+        0.02,
+        unit="1",
+        lo=0.0,
+        hi=0.5,
+        doc="The child's motors count as stopped while its normalised thrust is at or below this "
+        "(PX4 logs stopped motors as NaN in actuator_motors, read as 0; an armed idle motor runs at 0.05-0.15).",
+    )
+    child_motor_min_stop_s: float = param(
+        1.0,
+        unit="s",
+        lo=0.0,
+        hi=600.0,
+        doc="A stop of the child's motors counts only when it lasts this long (shorter dips are thrust noise).",
+    )
+    attempt_match_s: float = param(
+        5.0,
+        unit="s",
+        lo=0.1,
+        hi=120.0,
+        doc="A stop (restart) of the child's motors this close to a carrier thrust rise (drop) belongs to the "
+        "same touchdown (lift-off).",
+    )
+    attempt_compare_tol_s: float = param(
+        2.0,
+        unit="s",
+        lo=0.05,
+        hi=120.0,
+        doc="A log-derived touchdown or lift-off and a reference one (the supervisor's VERIFY entry and "
+        "abort) this close are the same event when the two are compared attempt by attempt.",
+    )
+    takeoff_landing_source: str = param(
+        "land_detector",
+        unit="-",
+        choices=("land_detector", "height"),
+        doc="Take-off and landing times: PX4's vehicle_land_detected (landed -> flying, flying -> landed) when "
+        "the log has it, the height rule as fallback; or the height rule (AGL crosses takeoff_agl_m) always. "
+        "Both times are reported.",
+    )
     labels: str = param(
         "ABCD",
         unit="-",

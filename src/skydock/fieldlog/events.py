@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from skydock.fieldlog.attempts import Touchdown, motor_transitions
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.sync import bin_mean, fill_short_gaps, interp_gapped, rolling_median, window_median
 from skydock.fieldlog.tracks import RelativeGrid, Series, Track
@@ -325,13 +326,49 @@ def _land_detector_transitions(track: Track) -> tuple[float | None, float | None
 
 
 @dataclass
+class Attempt:
+    """One touchdown of the child on the deck (a terminal attempt that reached the deck) and its outcome.
+
+    ``contact`` is the touchdown event (kind ``"docking"``; its evidence the carrier's thrust
+    rise and the child-side checks); ``liftoff_t_s`` the time the child's weight left the deck
+    again (None: it stayed); ``outcome`` ``"docked"`` (the last touchdown, no lift-off while the
+    carrier is airborne) or ``"aborted"``.
+    """
+
+    index: int  # 1-based, in time order
+    contact: Event
+    outcome: str
+    liftoff_t_s: float | None = None
+    liftoff_by: str | None = None
+    liftoff_evidence: dict[str, Any] = field(default_factory=dict)
+
+    def touchdown(self) -> Touchdown:
+        return Touchdown(self.contact.t_s, self.liftoff_t_s, self.outcome)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "touchdown_t_s": self.contact.t_s,
+            "touchdown_utc": self.contact.utc,
+            "touchdown_confirmed": self.contact.confirmed,
+            "touchdown_detected_by": self.contact.detected_by,
+            "outcome": self.outcome,
+            "liftoff_t_s": self.liftoff_t_s,
+            "liftoff_detected_by": self.liftoff_by,
+            "evidence": {"touchdown": self.contact.evidence, "liftoff": self.liftoff_evidence},
+        }
+
+
+@dataclass
 class EventResult:
-    """All events, the candidates that were considered, and the step signal."""
+    """All events, the terminal attempts, the candidates that were considered, and the step signal."""
 
     events: list[Event]
     candidates: list[dict[str, Any]]
     step: StepSignal | None
     notes: list[str]
+    attempts: list[Attempt] = field(default_factory=list)
+    motor_transitions: list[tuple[float, str]] = field(default_factory=list)  # the child's (t, "stop"/"start")
 
     def get(self, kind: str) -> Event | None:
         for e in self.events:
@@ -340,41 +377,76 @@ class EventResult:
         return None
 
 
+def _takeoff_landing(
+    carrier: Track, cfg: FieldLogConfig
+) -> tuple[tuple[float | None, str, dict[str, Any]], tuple[float | None, str, dict[str, Any]]]:
+    """Take-off and landing ``(t, detected_by, evidence)``: the land detector first (config), the height rule as fallback."""
+    ld_up, ld_down = _land_detector_transitions(carrier)
+    h_up, h_down = carrier.takeoff_t, carrier.landing_t
+    prefer_ld = cfg.events.takeoff_landing_source == "land_detector"
+    has_ld = carrier.landed is not None and carrier.landed[0].size > 0
+    ev_common = {
+        "land_detector": "vehicle_land_detected.landed" if has_ld else "not in the log",
+        "carrier_agl_threshold_m": cfg.height.takeoff_agl_m,
+        "ground_reference": carrier.height.ground_reference if carrier.height else None,
+    }
+    ld_text = "PX4 land detector (vehicle_land_detected: {})"
+    h_text = "carrier AGL {} takeoff_agl_m (height rule)"
+
+    def pick(
+        ld: float | None, h: float | None, ld_what: str, h_what: str, key: str
+    ) -> tuple[float | None, str, dict[str, Any]]:
+        ev = dict(ev_common, **{f"land_detector_{key}_t_s": ld, f"height_rule_{key}_t_s": h})
+        if ld is not None and h is not None:
+            ev[f"land_detector_minus_height_rule_{key}_s"] = ld - h
+        if ld is not None and (prefer_ld or h is None):
+            why = "" if prefer_ld else "; the height rule finds none"
+            return ld, ld_text.format(ld_what) + why, ev
+        if h is not None:
+            why = (
+                ""
+                if not prefer_ld
+                else ("; no land-detector transition" if has_ld else "; no land detector in the log")
+            )
+            return h, h_text.format(h_what) + why, ev
+        return None, "", ev
+
+    take = pick(ld_up, h_up, "landed -> flying", "rises above", "takeoff")
+    land = pick(ld_down, h_down, "flying -> landed", "returns below", "landing")
+    return take, land
+
+
+def _airborne(carrier: Track, t: float, cfg: FieldLogConfig) -> bool:
+    if not carrier.agl_t.size:
+        return True
+    h = float(interp_gapped(carrier.agl_t, carrier.agl_m, np.array([t]), 5.0)[0])
+    return not np.isfinite(h) or h >= cfg.events.min_airborne_agl_m
+
+
 def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None, cfg: FieldLogConfig) -> EventResult:
-    """Take-off, release, docking and landing of the carrier, with their evidence."""
+    """Take-off, release, the terminal attempts with their outcomes, docking and landing, with their evidence."""
     ec = cfg.events
     labels = dict(zip(KINDS, ec.labels))
     events: list[Event] = []
     notes: list[str] = []
     candidates: list[dict[str, Any]] = []
 
-    ld_up, ld_down = _land_detector_transitions(carrier)
-    take_t, take_src = carrier.takeoff_t, "carrier AGL leaves the ground (rises above takeoff_agl_m)"
-    if take_t is None and ld_up is not None:
-        take_t, take_src = ld_up, "PX4 land detector (landed -> flying); AGL shows no climb"
+    (take_t, take_src, take_ev), (land_t, land_src, land_ev) = _takeoff_landing(carrier, cfg)
     if take_t is not None:
-        events.append(
-            Event(
-                "takeoff",
-                labels["takeoff"],
-                take_t,
-                carrier.utc_iso(take_t),
-                True,
-                take_src,
-                {
-                    "carrier_agl_threshold_m": cfg.height.takeoff_agl_m,
-                    "ground_reference": carrier.height.ground_reference if carrier.height else None,
-                    "land_detector_takeoff_t_s": ld_up,
-                    "logged_messages": _messages_near(carrier, take_t),
-                },
-            )
-        )
+        take_ev["logged_messages"] = _messages_near(carrier, take_t)
+        events.append(Event("takeoff", labels["takeoff"], take_t, carrier.utc_iso(take_t), True, take_src, take_ev))
     else:
-        notes.append("no take-off found: the carrier's AGL never exceeds takeoff_agl_m and no land detector shows one")
+        notes.append("no take-off found: no land-detector transition and the carrier's AGL never exceeds takeoff_agl_m")
+
+    motors: list[tuple[float, str]] = []
+    if child is not None and child.thrust is not None and child.thrust[0].size:
+        motors = motor_transitions(
+            child.thrust[0], child.thrust[1], ec.child_motor_stopped_max, ec.child_motor_min_stop_s
+        )
 
     step = mass_signal(carrier, cfg)
     release: Event | None = None
-    docking: Event | None = None
+    attempts: list[Attempt] = []
     if step is None:
         notes.append("no carrier thrust to detect release and docking")
     else:
@@ -382,7 +454,7 @@ def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None
         half = round((ec.step_window_s + ec.step_guard_s) / dt)
         n_checks_required = ec.min_corroborations
 
-        def evaluate(kind: str, i: int) -> tuple[Event, int]:
+        def evaluate(kind: str, i: int) -> tuple[Event, bool]:
             t_ev = _refine(step, i, half)
             r = float(step.rel_step[i])
             agl = (
@@ -416,54 +488,101 @@ def detect_events(carrier: Track, child: Track | None, grid: RelativeGrid | None
                 f" + {passed}/{len(avail)} child checks" if child is not None else " (no child log: unconfirmed)"
             )
             e = Event(kind, labels[kind], t_ev, carrier.utc_iso(t_ev), confirmed, detected_by, ev)
-            return e, int(ok)
+            return e, ok
 
-        rel_idx = _local_extrema(step.rel_step, ec.thrust_step_min_rel, -1, half)
-        accepted: list[tuple[float, Event]] = []
-        for i in rel_idx:
+        drops: list[Event] = []
+        for i in _local_extrema(step.rel_step, ec.thrust_step_min_rel, -1, half):
             e, ok = evaluate("release", i)
-            candidates.append(
-                {"kind": "release", "t_s": e.t_s, "rel_step": float(step.rel_step[i]), "accepted": bool(ok)}
-            )
+            candidates.append({"kind": "drop", "t_s": e.t_s, "rel_step": float(step.rel_step[i]), "accepted": ok})
             if ok:
-                accepted.append((-float(step.rel_step[i]), e))
-        if accepted:
-            release = max(accepted, key=lambda p: (p[0], -p[1].t_s))[1]
+                drops.append(e)
+        if drops:
+            release = drops[0]  # the first accepted drop: later ones are lift-offs after aborted attempts
             events.append(release)
-            dock_idx = _local_extrema(step.rel_step, ec.thrust_step_min_rel, +1, half)
-            accepted_d: list[tuple[float, Event]] = []
-            for i in dock_idx:
+            rises: list[Event] = []
+            for i in _local_extrema(step.rel_step, ec.thrust_step_min_rel, +1, half):
                 if step.t[i] < release.t_s + ec.min_independent_flight_s:
                     continue
                 e, ok = evaluate("docking", i)
-                candidates.append(
-                    {"kind": "docking", "t_s": e.t_s, "rel_step": float(step.rel_step[i]), "accepted": bool(ok)}
-                )
+                candidates.append({"kind": "rise", "t_s": e.t_s, "rel_step": float(step.rel_step[i]), "accepted": ok})
                 if ok:
-                    accepted_d.append((float(step.rel_step[i]), e))
-            if accepted_d:
-                docking = max(accepted_d, key=lambda p: (p[0], -p[1].t_s))[1]
-                events.append(docking)
-            else:
+                    rises.append(e)
+            attempts = _attempts(rises, drops[1:], motors, carrier, land_t, cfg, notes)
+            if not attempts:
                 notes.append("no docking found: no accepted rise of the carrier's thrust after release")
+            elif attempts[-1].outcome == "docked":
+                events.append(attempts[-1].contact)
+            else:
+                notes.append(
+                    f"no docking: the last of {len(attempts)} touchdown(s) ended in a lift-off at "
+                    f"{attempts[-1].liftoff_t_s:.2f} s ({attempts[-1].liftoff_by})"
+                )
         else:
             notes.append("no release found: no accepted drop of the carrier's thrust while airborne")
 
-    last = docking or release
-    land_t, land_src = carrier.landing_t, "carrier AGL returns to the ground (last fall below takeoff_agl_m)"
-    if land_t is None and ld_down is not None and take_t is not None and ld_down > take_t:
-        land_t, land_src = ld_down, "PX4 land detector (flying -> landed); AGL shows no descent"
+    last = attempts[-1].contact if attempts and attempts[-1].outcome == "docked" else release
+    if land_t is not None and take_t is not None and land_t <= take_t:
+        land_t = None
     if land_t is not None and (last is None or land_t > last.t_s):
-        events.append(
-            Event(
-                "landing",
-                labels["landing"],
-                land_t,
-                carrier.utc_iso(land_t),
-                True,
-                land_src,
-                {"land_detector_landing_t_s": ld_down, "logged_messages": _messages_near(carrier, land_t)},
-            )
-        )
+        land_ev["logged_messages"] = _messages_near(carrier, land_t)
+        events.append(Event("landing", labels["landing"], land_t, carrier.utc_iso(land_t), True, land_src, land_ev))
     events.sort(key=lambda e: e.t_s)
-    return EventResult(events, candidates, step, notes)
+    return EventResult(events, candidates, step, notes, attempts, motors)
+
+
+def _attempts(
+    rises: list[Event],
+    drops: list[Event],
+    motors: list[tuple[float, str]],
+    carrier: Track,
+    land_t: float | None,
+    cfg: FieldLogConfig,
+    notes: list[str],
+) -> list[Attempt]:
+    """Touchdowns in time order, each ended by the next lift-off (a carrier thrust drop or a child motor restart).
+
+    Each accepted rise is a touchdown. Between a touchdown and the next (or the end of the log),
+    an accepted drop of the carrier's thrust or a restart of the child's motors while the carrier
+    is airborne is the lift-off that aborted it; a rise with neither before the next touchdown
+    is counted aborted too (its lift-off was not seen). The last touchdown without a lift-off
+    is the docking.
+    """
+    ec = cfg.events
+    end_air = land_t if land_t is not None else float("inf")
+    restarts = [t for t, kind in motors if kind == "start"]
+    stops = [t for t, kind in motors if kind == "stop"]
+    out: list[Attempt] = []
+    for k, contact in enumerate(rises):
+        nxt = rises[k + 1].t_s if k + 1 < len(rises) else end_air
+        lo = contact.t_s + ec.step_guard_s
+        drop = next((d for d in drops if lo < d.t_s < nxt), None)
+        restart = next(
+            (t for t in restarts if contact.t_s < t < nxt and t < end_air and _airborne(carrier, t, cfg)), None
+        )
+        stop = next((t for t in stops if abs(t - contact.t_s) <= ec.attempt_match_s), None)
+        contact.evidence["child_motor_stop_t_s"] = stop
+        att = Attempt(k + 1, contact, "docked")
+        if drop is not None or restart is not None:
+            att.outcome = "aborted"
+            if drop is not None and (restart is None or abs(restart - drop.t_s) <= ec.attempt_match_s):
+                att.liftoff_t_s, att.liftoff_by = (
+                    drop.t_s,
+                    "carrier thrust drop" + (" + child motors restart" if restart is not None else ""),
+                )
+                att.liftoff_evidence = dict(drop.evidence, child_motor_restart_t_s=restart)
+            else:
+                assert restart is not None
+                att.liftoff_t_s, att.liftoff_by = restart, "child motors restart"
+                att.liftoff_evidence = {"child_motor_restart_t_s": restart, "carrier_thrust_drop_t_s": None}
+        elif k + 1 < len(rises):
+            att.outcome = "aborted"
+            att.liftoff_by = "not seen (another touchdown follows)"
+            notes.append(
+                f"touchdown {k + 1} at {contact.t_s:.2f} s is followed by touchdown {k + 2} without a lift-off "
+                "in the carrier's thrust or the child's motors; counted as aborted"
+            )
+        out.append(att)
+    for d in drops:
+        if not out or d.t_s < out[0].contact.t_s:
+            notes.append(f"carrier thrust drop at {d.t_s:.2f} s after release with the child not on the deck (ignored)")
+    return out

@@ -7,6 +7,8 @@
 * ``post_deployment_max_agl_m``: the carrier's largest AGL between release and docking
   (or the end of the log).
 * ``carrier_displacement_m``: horizontal distance of the carrier between release and docking.
+* ``docking_attempts``, ``aborted_docking_attempts``: touchdowns of the child on the deck and
+  those that ended in a lift-off (:class:`~skydock.fieldlog.events.Attempt`).
 * Outcome flags: ``airborne_deployment``, ``redocking``, ``recovered_stack_descent``
   (the carrier lands after docking and the child stays docked: its horizontal separation
   stays within ``docked_horizontal_max_m`` at the 95th percentile) and ``mission_success``.
@@ -128,6 +130,9 @@ def compute_metrics(
         (land.t_s - take.t_s) if (take and land) else None,
         "needs both take-off and landing of the carrier",
     )
+    # terminal attempts that reached the deck
+    m.values["docking_attempts"] = len(ev.attempts)
+    m.values["aborted_docking_attempts"] = sum(a.outcome == "aborted" for a in ev.attempts)
     # outcomes
     m.values["airborne_deployment"] = rel is not None
     m.values["redocking"] = dock is not None

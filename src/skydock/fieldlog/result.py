@@ -50,6 +50,10 @@ class Analysis:
             "inputs": self.inputs,
             "sync": self.sync,
             "events": [e.as_dict() for e in self.events.events] if self.events else [],
+            "attempts": [a.as_dict() for a in self.events.attempts] if self.events else [],
+            "child_motor_transitions": (
+                [{"t_s": t, "kind": k} for t, k in self.events.motor_transitions] if self.events else []
+            ),
             "event_candidates": self.events.candidates if self.events else [],
             "notes": self.events.notes if self.events else [],
             "metrics": m.values if m else {},

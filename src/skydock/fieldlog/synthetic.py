@@ -78,6 +78,9 @@ class SyntheticTrial:
     carrier_mag_topic: str = "vehicle_magnetometer"
     child_mag_topic: str = "sensor_mag"
     no_fix_s: float = 3.0
+    # extra steps of the carrier's thrust that are not the child: (start s, end s, relative change), e.g. a
+    # payload-like rise in a gust; the child's log does not show them (corroboration tests)
+    carrier_thrust_steps: tuple[tuple[float, float, float], ...] = ()
     carrier_omit: tuple[str, ...] = ()  # topics not written (bad-input tests)
     child_omit: tuple[str, ...] = ()
     child_utc: bool = True  # False: the child's GNSS never reports UTC
@@ -258,7 +261,11 @@ def simulate(trial: SyntheticTrial, dt: float = 0.01) -> tuple[_Truth, _Truth]:
     ch_pitch = np.where(docked, c_pitch, ch_pitch)
     cos_c = np.cos(c_roll) * np.cos(c_pitch)
     airborne_c = c_agl > 0.02
-    t_c = tr.carrier_hover_thrust * (m_eff / m_stack) * (1.0 - kc["ad"] / G) / np.maximum(cos_c, 0.5)
+    extra = np.ones(tau.size)
+    for t0, t1, rel_change in tr.carrier_thrust_steps:
+        extra = extra * np.where((tau >= t0) & (tau < t1), 1.0 + rel_change, 1.0)
+    extra = _lag(extra, dt, tr.thrust_lag_s)
+    t_c = tr.carrier_hover_thrust * (m_eff / m_stack) * extra * (1.0 - kc["ad"] / G) / np.maximum(cos_c, 0.5)
     t_c = t_c + rng.normal(0.0, tr.thrust_sigma, tau.size) + _ou(rng, tau.size, dt, 0.004, 5.0)
     idle = 0.10
     land_end = land_start + land_T

@@ -49,6 +49,7 @@ from skydock.autonomy.mission import Phase
 from skydock.errors import InputFileError
 from skydock.fieldlog import px4_topics
 from skydock.fieldlog.analysis import analyze
+from skydock.fieldlog.attempts import Touchdown, compare_attempts
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.ulog_writer import ULogWriter
 from skydock.mission.trace import MissionTrace, VehicleTrace
@@ -370,13 +371,58 @@ def phase_events(t_s: np.ndarray, phase: np.ndarray) -> dict[str, float | None]:
     return out
 
 
+def phase_touchdowns(t_s: np.ndarray, phase: np.ndarray) -> list[Touchdown]:
+    """The supervisor's touchdowns from one phase series: every entry into VERIFY, with its outcome.
+
+    The phase after the VERIFY run decides: DESCENT -> ``"docked"``; any other phase (ABORT_CLIMB
+    after "docking not confirmed", a link hold) -> ``"aborted"`` with the lift-off at that
+    phase's entry; the series ending in VERIFY -> ``"unresolved"``. Touchdowns that abort at once
+    (off the deck centre, straight from TERMINAL to ABORT_CLIMB) never enter VERIFY and are not
+    listed.
+    """
+    out: list[Touchdown] = []
+    for i in _entries(phase, int(Phase.VERIFY)):
+        rest = np.flatnonzero(phase[i:] != int(Phase.VERIFY))
+        if rest.size == 0:
+            out.append(Touchdown(float(t_s[i]), None, "unresolved"))
+            continue
+        j = i + int(rest[0])
+        if int(phase[j]) == int(Phase.DESCENT):
+            out.append(Touchdown(float(t_s[i]), None, "docked"))
+        else:
+            out.append(Touchdown(float(t_s[i]), float(t_s[j]), "aborted"))
+    return out
+
+
+def supervisor_disagreements(row: dict[str, Any], supervisor_success: bool | None = None) -> list[str]:
+    """Why a mission's log-derived results disagree with its supervisor (empty: they agree).
+
+    ``row`` is :func:`analyze_mission_logs`'s result; the per-attempt comparison is its
+    ``attempt_agreement`` (touchdowns and their outcomes against the supervisor's VERIFY
+    entries); ``supervisor_success`` the supervisor's own end state, compared with the logs'
+    ``mission_success`` when given.
+    """
+    lines: list[str] = []
+    if supervisor_success is not None and bool(row.get("mission_success")) != bool(supervisor_success):
+        lines.append(
+            f"mission success {bool(row.get('mission_success'))} from the logs, {bool(supervisor_success)} "
+            "from the supervisor"
+        )
+    agreement = row.get("attempt_agreement")
+    if isinstance(agreement, dict):
+        lines += [str(x) for x in agreement.get("disagreements", [])]
+    return lines
+
+
 def analyze_mission_logs(carrier_path: str | Path, child_path: str | Path, cfg: FieldLogConfig) -> dict[str, Any]:
     """The mission's results row, computed only from the two log files (see ``docs/fieldlog.md``).
 
     Physical results come from :func:`skydock.fieldlog.analysis.analyze`, exactly as for field
     logs; times are on its common axis (s since the UTC of the carrier log's first sample) and
     in UTC (s since 1970). The ``skydock_mission_phase`` topic gives the supervisor's release
-    and docking times for comparison (``*_detected_minus_phase_s``). A value that cannot be
+    and docking times for comparison (``*_detected_minus_phase_s``) and its touchdowns, which are
+    compared with the logs' attempt by attempt (``attempt_agreement``, see
+    :func:`skydock.fieldlog.attempts.compare_attempts` and :func:`supervisor_disagreements`). A value that cannot be
     computed is None and ``missing`` says why. Raises :class:`InputFileError` when a log cannot
     be analysed cleanly (unreadable, truncated, corrupt, unsynchronisable, required topic missing).
     """
@@ -420,6 +466,7 @@ def analyze_mission_logs(carrier_path: str | Path, child_path: str | Path, cfg: 
     # cross-check with the supervisor's phase topic (child's state machine first, else the carrier's)
     tracks = {"carrier": res.carrier, "child": res.child}
     per_vehicle: dict[str, dict[str, float | None]] = {}
+    touchdowns: dict[str, list[Touchdown]] = {}
     attempts = 0
     for role, path in (("carrier", carrier_path), ("child", child_path)):
         track = tracks[role]
@@ -428,6 +475,7 @@ def analyze_mission_logs(carrier_path: str | Path, child_path: str | Path, cfg: 
             continue
         t_common = track.common(ph[0])
         per_vehicle[role] = phase_events(t_common, ph[1])
+        touchdowns[role] = phase_touchdowns(t_common, ph[1])
         attempts = max(attempts, int(ph[2].max()) if ph[2].size else 0)
     out["phase_events"] = per_vehicle
     out["phase_terminal_attempts"] = attempts if per_vehicle else None
@@ -456,5 +504,19 @@ def analyze_mission_logs(carrier_path: str | Path, child_path: str | Path, cfg: 
         if out[key] is None:
             missing[key] = missing.get(f"{kind}_t_s") or missing.get(f"{kind}_phase_t_s") or "not computable"
     out["phase_mission_complete"] = any(v.get("landed") is not None for v in per_vehicle.values())
+
+    # the touchdowns, attempt by attempt: the logs' against the supervisor's (child's state machine first)
+    out["attempts"] = [{k: v for k, v in a.as_dict().items() if k != "evidence"} for a in res.events.attempts]
+    out["docking_attempts"] = m.get("docking_attempts")
+    out["aborted_docking_attempts"] = m.get("aborted_docking_attempts")
+    ref_role = next((r for r in ("child", "carrier") if r in touchdowns), None)
+    if ref_role is None:
+        out["attempt_agreement"] = None
+        missing["attempt_agreement"] = "no skydock_mission_phase topic in either log"
+    else:
+        agreement = compare_attempts(
+            [a.touchdown() for a in res.events.attempts], touchdowns[ref_role], cfg.events.attempt_compare_tol_s
+        )
+        out["attempt_agreement"] = dict(agreement, reference=f"{ref_role} skydock_mission_phase (VERIFY entries)")
     out["missing"] = missing
     return out
