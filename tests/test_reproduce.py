@@ -30,7 +30,13 @@ def test_reproduce_trains_tunes_evaluates_and_compares(tmp_path: Path, capsys: p
     out = tmp_path / "run"
     sets = [a for s in TINY for a in ("--set", s)]
     args = ["reproduce", "--out", str(out), "--quiet", "--episodes", "20", "--mission-trials", "0"]
-    assert main([*args, "--compensated-episodes", "10", *sets]) == 0
+    # not quiet: each phase is named on stderr as it starts; stderr is not a terminal here, so no bars
+    assert main([a for a in args if a != "--quiet"] + ["--compensated-episodes", "10", *sets]) == 0
+    err = capsys.readouterr().err
+    phases = [line.split("] ", 1)[1].split(":")[0] for line in err.splitlines() if line.startswith("reproduce [")]
+    assert phases == ["training", "PD tuning", "compensated estimator", "evaluation"], err
+    assert "reproduce [4/4] evaluation: 20 held-out episodes per controller in terminal" in err
+    assert "\r" not in err and "%|" not in err  # no progress bar in a log
     for f in ("metrics.json", "report.md", "episodes.csv", "reproduce.json", "training_reward.png"):
         assert (out / f).is_file(), f
     for f in ("policy.npz", "policy_bc.npz", "training.csv"):

@@ -35,6 +35,7 @@ from skydock.controllers.pd import PDController
 from skydock.controllers.policy import MLPPolicy, load_policy
 from skydock.controllers.teacher import TeacherController
 from skydock.errors import SkydockError
+from skydock.progress import phase, plural
 from skydock.runio import write_json_atomic, write_text_atomic
 
 
@@ -159,6 +160,27 @@ def reproduce(
     from skydock.learning.tune_pd import pd_config_from_file, tune_pd
 
     t0 = time.perf_counter()
+    ev = cfg.evaluation
+    n_eval_planned = ev.episodes if episodes is None else episodes
+    # the named phases of this run, announced on stderr as they start (progress.phase; bars inside them)
+    plan = [
+        ("training", f"warm start + PPO in {cfg.training.world}" if policy_path is None else None),
+        ("PD tuning", f"{cfg.tuning.trials} Optuna trials in {cfg.tuning.world}" if pd_gains_path is None else None),
+        ("missions", f"{plural(mission_trials, 'mission')} per condition in rigid" if mission_trials > 0 else None),
+        (
+            "compensated estimator",
+            f"{plural(min(compensated_episodes, n_eval_planned), 'episode')} per controller in {ev.world}"
+            if compensated_episodes > 0
+            else None,
+        ),
+        ("evaluation", f"{plural(n_eval_planned, 'held-out episode')} per controller in {ev.world}"),
+    ]
+    steps = [(name, what) for name, what in plan if what is not None]
+
+    def announce(name: str) -> None:
+        k = next(i for i, (n, _) in enumerate(steps) if n == name)
+        phase(f"reproduce [{k + 1}/{len(steps)}] {name}: {steps[k][1]} ({time.perf_counter() - t0:.0f} s)", progress)
+
     # inputs are checked before minutes of training: a bad file is one error line at once
     given_pd_cfg = None if pd_gains_path is None else pd_config_from_file(pd_gains_path, cfg)
     if policy_path is not None:
@@ -170,6 +192,7 @@ def reproduce(
         from skydock.learning.train import train
 
         (out / "train").mkdir(exist_ok=True)
+        announce("training")
         res = train(cfg, out / "train", progress=progress, command=command)
         train_metrics, rows = res.metrics, res.rows
         policy_path = out / "train" / "policy.npz"
@@ -203,6 +226,7 @@ def reproduce(
     tuning: dict[str, Any] | None = None
     if pd_gains_path is None:
         (out / "tune_pd").mkdir(exist_ok=True)
+        announce("PD tuning")
         tuning = tune_pd(cfg, out / "tune_pd", progress=progress)
         eval_cfg = dataclasses.replace(
             cfg, autonomy=dataclasses.replace(cfg.autonomy, pd=type(cfg.autonomy.pd)(**tuning["gains"]))
@@ -229,6 +253,7 @@ def reproduce(
         from skydock.mission.campaign import InvariantViolationError, results_table, run_campaign
         from skydock.mission.config import SCENARIOS
 
+        announce("missions")
         blocks = [
             f"{mission_trials} randomised missions per condition in the MuJoCo rigid-body world with the trained "
             "policy (`missions/<condition>/`: PX4 ULog files per vehicle, `report.md`); every number is computed "
@@ -257,6 +282,7 @@ def reproduce(
     main_tables: dict[str, Any] = {}
     batch = min(compensated_episodes, n_eval) if compensated_episodes > 0 else DEFAULT_BATCH
     if compensated_episodes > 0:
+        announce("compensated estimator")
         comp_cfg = with_overrides(eval_cfg, {"autonomy.estimator.latency_compensation": True})
         comp_metrics = run_evaluation(
             comp_cfg,
@@ -276,6 +302,7 @@ def reproduce(
         )
     t_comp = time.perf_counter() - t0 - t_train - t_tune - t_missions
     # the main evaluation last: its metrics.json marks the run complete
+    announce("evaluation")
     metrics = run_evaluation(
         eval_cfg,
         controllers,

@@ -250,7 +250,7 @@ def test_cli_renders_a_trace_into_a_run_folder(
 ) -> None:
     out = tmp_path / "run"
     argv = ["render", "--trace", str(trace_file), "--out", str(out), "--width", "96", "--height", "72"]
-    argv += ["--fps", "5", "--max-seconds", "1", "--no-progress"]
+    argv += ["--fps", "5", "--max-seconds", "1", "--quiet"]
     rc, stdout, err = run(capsys, *argv)
     assert rc == 0 and err == "", err
     assert "6 frames" in stdout
@@ -279,7 +279,7 @@ def test_cli_scenario_simulates_saves_the_trace_and_renders(
     out = tmp_path / "run"
     rc, _, err = run(
         capsys, "render", "--scenario", "near", "--seed", "7", "--out", str(out), "--width", "64", "--height", "48",
-        "--fps", "4", "--no-progress",
+        "--fps", "4", "--quiet",
     )  # fmt: skip
     assert rc == 0, err
     assert calls == [("near", 7)]
@@ -319,7 +319,7 @@ def test_cli_errors_are_one_line_exit_2(
         "good": str(trace_file),
     }
     args = [a.format(**files) for a in argv]
-    rc, _, err = run(capsys, "render", *args, "--out", str(tmp_path / "run"), "--no-progress")
+    rc, _, err = run(capsys, "render", *args, "--out", str(tmp_path / "run"), "--quiet")
     assert rc == 2
     assert needle in one_error_line(err)
     assert not (tmp_path / "run" / "mission.mp4").exists()
@@ -331,7 +331,7 @@ def test_render_a_simulated_mission(tmp_path: Path, capsys: pytest.CaptureFixtur
     out = tmp_path / "run"
     rc, _, err = run(
         capsys, "render", "--scenario", "near", "--seed", "0", "--out", str(out), "--width", "160", "--height", "120",
-        "--fps", "4", "--no-shadows", "--no-antialias", "--no-progress",
+        "--fps", "4", "--no-shadows", "--no-antialias", "--quiet",
     )  # fmt: skip
     assert rc == 0, err
     trace = MissionTrace.load(out / "trace.npz")
@@ -339,3 +339,17 @@ def test_render_a_simulated_mission(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert report["video"]["frames"] == frame_count(trace.t_s, 4)
     _, frames = read_video(out / "mission.mp4")
     assert frames.shape[0] == report["video"]["frames"]
+
+
+def test_render_says_quiet_and_keeps_no_progress_as_a_hidden_alias(capsys: pytest.CaptureFixture[str]) -> None:
+    """`--quiet` as on every other command; the old `--no-progress` still parses, but is not advertised."""
+    from skydock.cli import build_parser
+
+    parser = build_parser()
+    base = ["render", "--scenario", "near", "--out", "x"]
+    assert parser.parse_args([*base, "--quiet"]).quiet is True
+    assert parser.parse_args([*base, "--no-progress"]).quiet is True
+    assert parser.parse_args(base).quiet is False
+    rc, text, _ = run(capsys, "render", "--help")
+    assert rc == 0
+    assert "--quiet" in text and "--no-progress" not in text

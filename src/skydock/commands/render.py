@@ -118,7 +118,7 @@ def _render(args: argparse.Namespace) -> int:
         height=height,
         fps=fps,
         inset_fraction=inset,
-        progress=not args.no_progress,
+        progress=not args.quiet,
         max_seconds=max_seconds,
         shadows=not args.no_shadows,
         antialias=not args.no_antialias,
@@ -159,7 +159,9 @@ def register(sub: Any) -> None:
     p.add_argument("--max-seconds", default=None, metavar="S", help="render only the first S seconds of the mission")
     p.add_argument("--no-shadows", action="store_true", help="no shadows in the chase view (~2x faster on CPU)")
     p.add_argument("--no-antialias", action="store_true", help="no 4x multisampling (jagged edges, faster on CPU)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    # the old spelling, kept working but hidden (deprecated: every command says --quiet)
+    p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--force", action="store_true", help="overwrite an existing result in --out")
     add_config_arguments(p)
     p.set_defaults(func=_render)

@@ -197,17 +197,16 @@ def evaluate_controllers(
     tables: dict[str, EpisodeTable] = {}
     bar = None
     if progress:
-        import sys
+        from skydock.progress import bars_enabled, plural, progress_bar
 
-        from tqdm import tqdm
-
-        max_steps = math.ceil(cfg.episode.time_limit_s / cfg.timing.control_dt_s - 1e-9)
-        bar = tqdm(
-            total=len(ctrl) * len(sizes) * max_steps,
-            desc=f"evaluate ({world}, {int(episodes)} episodes x {len(ctrl)})",
-            unit="step",
-            file=sys.stderr,
-        )
+        if bars_enabled(progress):  # stderr a terminal (or SKYDOCK_PROGRESS=1); see skydock.progress
+            max_steps = math.ceil(cfg.episode.time_limit_s / cfg.timing.control_dt_s - 1e-9)
+            bar = progress_bar(
+                total=len(ctrl) * len(sizes) * max_steps,
+                desc=f"evaluate ({world}, {plural(int(episodes), 'episode')} x {len(ctrl)})",
+                unit="step",
+                leave=True,
+            )
     try:
         for name, controller in ctrl.items():
             t0 = time.perf_counter()

@@ -33,7 +33,6 @@ import hashlib
 import io
 import math
 import re
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,7 +40,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from skydock.config import SkydockConfig, parse_overrides, with_overrides
 from skydock.config_base import get_value, iter_params
@@ -50,6 +48,7 @@ from skydock.controllers.registry import make_controller
 from skydock.errors import SkydockError
 from skydock.evaluation.campaign import CRN_FIELDS, DEFAULT_BATCH, EpisodeTable, evaluate_controllers
 from skydock.evaluation.metrics import outcome_counts, wilson_interval
+from skydock.progress import progress_bar
 from skydock.rng import SEED_SPACE_EVAL, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
 from skydock.runio import save_figure_atomic
 from skydock.sim.outcomes import Outcome
@@ -391,7 +390,7 @@ def run_sweep(
     results: list[dict[str, Any]] = []
     meta: dict[str, Any] = {}
     t0 = time.perf_counter()
-    bar = tqdm(points, desc="sweep", unit="point", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+    bar = progress_bar(points, desc="sweep", unit="point", enabled=progress, leave=True)
     try:
         for pt in bar:
             bar.set_postfix_str(f"{pt.param.name}={pt.label}", refresh=False)

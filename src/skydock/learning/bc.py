@@ -11,6 +11,7 @@ from a random value function (paper silent; a standard choice).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -51,8 +52,23 @@ def _value(policy: Any, obs: torch.Tensor) -> torch.Tensor:
     return policy.value_net(policy.mlp_extractor.forward_critic(features)).squeeze(-1)
 
 
-def warm_start(policy: Any, cfg: SkydockConfig, seed: int, world: str = "terminal") -> dict[str, Any]:
-    """Warm-start ``policy`` (an SB3 ``ActorCriticPolicy``) in place on episodes of ``world``; returns metrics."""
+def warm_start_steps(cfg: SkydockConfig) -> int:
+    """Number of progress steps of :func:`warm_start`: rollout batches plus the critic fit."""
+    return cfg.training.bc.rounds * len(BC_DIFFICULTIES) + 1
+
+
+def warm_start(
+    policy: Any,
+    cfg: SkydockConfig,
+    seed: int,
+    world: str = "terminal",
+    on_step: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Warm-start ``policy`` (an SB3 ``ActorCriticPolicy``) in place on episodes of ``world``; returns metrics.
+
+    ``on_step(label)`` (progress) is called after each of the :func:`warm_start_steps` steps: every
+    rollout batch (round x difficulty), then the critic fit.
+    """
     bc = cfg.training.bc
     teacher = TeacherController(cfg.autonomy)
     gen = torch.Generator().manual_seed(int(seed))
@@ -90,6 +106,8 @@ def warm_start(policy: Any, cfg: SkydockConfig, seed: int, world: str = "termina
             return_parts.append(ret[alive].astype(np.float32))
             successes += int((table["outcome"] == 1).sum())
             episodes += n_each
+            if on_step is not None:
+                on_step(f"round {r + 1}/{bc.rounds}")
         x = torch.as_tensor(np.concatenate(obs_parts))
         y = torch.as_tensor(np.concatenate(label_parts))
         loss_val = float("nan")
@@ -121,6 +139,8 @@ def warm_start(policy: Any, cfg: SkydockConfig, seed: int, world: str = "termina
         loss.backward()
         critic_opt.step()
         v_loss = float(loss.detach())
+    if on_step is not None:
+        on_step("critic")
     return {
         "rounds": history,
         "actor_updates": int(sum(per_round)),

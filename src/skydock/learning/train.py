@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,18 +27,18 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from tqdm import tqdm
 
 from skydock import __version__
 from skydock.config import SkydockConfig, to_toml
 from skydock.controllers.policy import MLPPolicy
 from skydock.envs.sb3 import SB3WorldVecEnv
 from skydock.evaluation.metrics import wilson_interval
-from skydock.learning.bc import warm_start
+from skydock.learning.bc import warm_start, warm_start_steps
 from skydock.learning.curriculum import difficulty_at, full_difficulty_update
 from skydock.learning.export import export_actor
 from skydock.learning.normalization import FixedNormalizer, observation_statistics
 from skydock.learning.rollouts import run_episodes
+from skydock.progress import progress_bar
 from skydock.rng import SEED_SPACE_CHECKPOINT, SEED_SPACE_TRAIN
 from skydock.runio import write_json_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
@@ -179,9 +178,8 @@ class _Trainer:
         self.t0 = time.perf_counter()
         self.best: tuple[float, int, MLPPolicy] | None = None
         self.bc_policy: MLPPolicy | None = None
-        self.bar = tqdm(
-            total=self.total_updates, desc="PPO updates", unit="update", disable=not progress, file=sys.stderr
-        )
+        self.progress = progress
+        self.bar: Any = None  # the PPO bar, opened after the warm start
         self.tb: Any = None
         self.venv: SB3WorldVecEnv
         self.ckpt_seed = int(np.random.SeedSequence([cfg.training.seed, 9001]).generate_state(1)[0])
@@ -237,7 +235,7 @@ class _Trainer:
                     self.tb.add_scalar(k, v, global_step=int(row["transitions"]))
         if self.out_dir is not None:
             write_text_atomic(self.out_dir / "training.csv", _csv_text(self.rows))
-        if update > 0:
+        if update > 0 and self.bar is not None:
             self.bar.update(1)
             if evaluated:
                 self.bar.set_postfix(ckpt=f"{ck['rate']:.3f}", reward=f"{row['mean_step_reward']:.3f}")
@@ -308,8 +306,20 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
         device="cpu",
         verbose=0,
     )
-    bc_metrics = warm_start(model.policy, cfg, tc.seed, world=tc.world)
-    trainer.record(0, None, export_actor(model.policy))
+    # progress: the warm start (rollout batches, critic fit, checkpoint 0), then one bar over the PPO updates
+    with progress_bar(
+        total=warm_start_steps(cfg) + 1, desc=f"warm start ({tc.world})", unit="step", enabled=progress
+    ) as ws_bar:
+
+        def ws_step(label: str) -> None:
+            ws_bar.set_postfix_str(label, refresh=False)
+            ws_bar.update(1)
+
+        bc_metrics = warm_start(model.policy, cfg, tc.seed, world=tc.world, on_step=ws_step)
+        ws_bar.set_postfix_str("checkpoint 0", refresh=False)
+        trainer.record(0, None, export_actor(model.policy))
+        ws_bar.update(1)
+    trainer.bar = progress_bar(total=ppo.updates, desc=f"PPO ({tc.world})", unit="update", enabled=progress)
     if ppo.updates > 0:
         cb = _UpdateLogger(trainer)
         model.learn(total_timesteps=ppo.updates * ppo.n_envs * ppo.n_steps, callback=cb, log_interval=10**9)

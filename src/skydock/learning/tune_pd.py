@@ -23,6 +23,7 @@ import optuna
 from skydock.config import PDConfig, SkydockConfig, to_toml
 from skydock.controllers.pd import PDController
 from skydock.learning.rollouts import run_episodes
+from skydock.progress import progress_bar
 from skydock.rng import SEED_SPACE_TUNE
 from skydock.runio import write_json_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
@@ -73,7 +74,16 @@ def tune_pd(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = Fa
         err = s["median_planar_error_m"] if np.isfinite(s["median_planar_error_m"]) else 1.0
         return s["success_rate"] - 1e-3 * err  # success first; the error only breaks ties
 
-    study.optimize(objective, n_trials=tc.trials, show_progress_bar=progress)
+    # one bar step per trial (Optuna's own bar is experimental and ignores the TTY rule)
+    with progress_bar(total=tc.trials, desc=f"tune-pd ({tc.world})", unit="trial", enabled=progress) as bar:
+
+        def tick(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+            best_ok = study.best_trial.user_attrs.get("success_rate")
+            if best_ok is not None:
+                bar.set_postfix_str(f"best success {100 * best_ok:.1f} %", refresh=False)
+            bar.update(1)
+
+        study.optimize(objective, n_trials=tc.trials, callbacks=[tick])
     best = study.best_trial
     gains = dataclasses.replace(cfg.autonomy.pd, **best.params)
     history = [

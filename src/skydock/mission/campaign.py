@@ -196,7 +196,11 @@ def simulate_missions(
     on_batch: Callable[[list[MissionTrace]], None] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> list[MissionTrace]:
-    """Simulate ``trials`` missions in batches; ``on_batch`` receives each batch's traces as it finishes."""
+    """Simulate ``trials`` missions in batches; ``on_batch`` receives each batch's traces as it finishes.
+
+    ``progress(n)``: ``n`` more missions have ended (called during a batch as each mission's supervisor
+    finishes, and at the batch's end for those the time limit stopped), so a bar moves per mission.
+    """
     from skydock.sim.rigid.mission_world import MissionWorld
 
     out: list[MissionTrace] = []
@@ -204,15 +208,24 @@ def simulate_missions(
     for b, first in enumerate(range(0, trials, batch)):
         k = min(batch, trials - first)
         world = MissionWorld(k, cfg, scenario, controller, seed=seed * 100003 + b, first_trial=first)
+        ended = [0]
+
+        def tick(_t_s: float, world: MissionWorld = world, ended: list[int] = ended) -> None:
+            n = int(np.count_nonzero(world.sup.done()))
+            if n > ended[0]:
+                assert progress is not None
+                progress(n - ended[0])
+                ended[0] = n
+
         try:
-            traces = world.run()
+            traces = world.run(progress=None if progress is None else tick)
         finally:
             world.close()
+        if progress is not None and k > ended[0]:
+            progress(k - ended[0])
         if on_batch is not None:
             on_batch(traces)
         out.extend(traces)
-        if progress is not None:
-            progress(k)
     return out
 
 
@@ -474,17 +487,16 @@ def run_campaign(
     """
     import time
 
-    from tqdm import tqdm
-
     from skydock.errors import InputFileError
     from skydock.fieldlog.analysis import analyze, write_outputs
+    from skydock.progress import progress_bar
     from skydock.runio import write_json_atomic, write_text_atomic
 
     t0 = time.perf_counter()
     log_dir = out_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     results: list[MissionResult] = []
-    bar = tqdm(total=trials, desc=f"missions ({scenario})", unit="mission", disable=not progress, leave=False)
+    bar = progress_bar(total=trials, desc=f"missions ({scenario})", unit="mission", enabled=progress)
 
     metas: list[dict[str, Any]] = []
 
@@ -511,10 +523,9 @@ def run_campaign(
                                            "end_reason", "attempts", "aborts", "link_holds", "duration_s")},
                 )  # fmt: skip
             results.append(res)
-            bar.update(1)
 
     try:
-        simulate_missions(cfg, scenario, trials, seed, controller, on_batch=on_batch)
+        simulate_missions(cfg, scenario, trials, seed, controller, on_batch=on_batch, progress=bar.update)
     finally:
         bar.close()
     wall = time.perf_counter() - t0

@@ -701,7 +701,8 @@ def render_trace(
 
     mujoco = _import_mujoco()
     import imageio_ffmpeg
-    from tqdm import tqdm
+
+    from skydock.progress import progress_bar
 
     wall0 = time.perf_counter()
     model = build_render_model(cfg, width, height)
@@ -749,9 +750,7 @@ def render_trace(
     )
     n = t_frames.shape[0]
     dt = 1.0 / float(fps)
-    bar = tqdm(
-        total=n, unit="frame", desc="render", disable=not progress, leave=False, file=sys.stderr, mininterval=0.5
-    )
+    bar = progress_bar(total=n, unit="frame", desc="render", enabled=progress)
     try:
         writer.send(None)  # start ffmpeg
         for k in range(n):
