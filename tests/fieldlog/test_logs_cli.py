@@ -154,33 +154,38 @@ def test_summarize_conditions(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     translating = TINY.replace(carrier_displacement_ne_m=(15.0, 5.0), seed=22)
     write_pair(translating, trials / "exp2" / "t1")
     write_pair(translating.replace(docking=False, seed=23), trials / "exp2" / "t2")
+    # readable, but the carrier logged no thrust: the outcome cannot be judged (not a failed mission)
+    write_pair(TINY.replace(carrier_omit=("vehicle_thrust_setpoint",), seed=24), trials / "exp1" / "t3")
     bad = trials / "exp2" / "t3"
     bad.mkdir()
     (bad / "carrier.ulg").write_text("garbage")
     shutil.copy(trials / "exp2" / "t1" / "child.ulg", bad / "child.ulg")
     out = tmp_path / "summary"
     rc, stdout, err = run(capsys, "logs", "summarize", str(trials), "--out", str(out), "--no-figures")
-    assert rc == 2 and "exp2/t3" in one_error_line(err)
-    assert "5 trials in 2 conditions" in stdout
+    assert rc == 2 and "exp1/t3" in one_error_line(err) and "(+1 more)" in err  # first of the two problems
+    assert "6 trials in 2 conditions" in stdout
     table = (out / "summary.md").read_text()
     assert "| Metric | exp1 | exp2 |" in table
     assert "| Recovery mode | Near-region | Translating |" in table
     assert "| Successful missions | 2/2 (100%) | 1/2 (50%) |" in table
+    assert "| Not analysable (not counted) | 1 | 0 |" in table
+    assert "exp1/t3: carrier log" in table and "no thrust" in table
     assert "| Airborne deployment | 2/2 | 2/2 |" in table
     assert "| Return/redocking | 2/2 | 1/2 |" in table
     assert "**3/4 (75%)**" in table
     assert "exp2/t3" in table  # listed as not analysed
     data = json.loads((out / "summary.json").read_text())
-    assert data["combined"] == {"trials_analysed": 4, "successful": 3}
+    assert data["combined"] == {"trials_analysed": 4, "trials_not_analysable": 1, "successful": 3}
     assert (out / "trials" / "exp1" / "t1" / "metrics.json").is_file()
     # a folder of analysed trials (metrics.json only) summarises too, as one condition
     reuse = tmp_path / "reuse"
-    for t in ("t1", "t2"):
+    for t in ("t1", "t2", "t3"):
         (reuse / t).mkdir(parents=True)
         shutil.copy(out / "trials" / "exp1" / t / "metrics.json", reuse / t / "metrics.json")
-    rc, _, _ = run(capsys, "logs", "summarize", str(reuse), "--out", str(tmp_path / "s2"))
-    assert rc == 0
-    assert "| Successful missions | 2/2 (100%) |" in (tmp_path / "s2" / "summary.md").read_text()
+    rc, _, err = run(capsys, "logs", "summarize", str(reuse), "--out", str(tmp_path / "s2"))
+    assert rc == 2 and "trial reuse/t3: carrier log" in one_error_line(err)  # its input problem, still named
+    reused = (tmp_path / "s2" / "summary.md").read_text()
+    assert "| Successful missions | 2/2 (100%) |" in reused and "| Not analysable (not counted) | 1 |" in reused
 
 
 def test_translating_pair_report_layout(

@@ -24,7 +24,7 @@ from skydock.fieldlog import report
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.events import detect_events
 from skydock.fieldlog.metrics import OUTCOMES, UNITS, Metrics, compute_metrics
-from skydock.fieldlog.reader import Problem, VehicleLog, read_log
+from skydock.fieldlog.reader import Problem, VehicleLog, check_distinct_logs, read_log
 from skydock.fieldlog.result import SCHEMA, Analysis
 from skydock.fieldlog.sync import UtcClock, fit_utc_clock, height_track, make_reference, valid_fixes
 from skydock.fieldlog.tracks import build_track, relative_grid
@@ -56,13 +56,18 @@ def _iso(utc_s: float) -> str:
 
 
 def analyze(carrier_path: str | Path, child_path: str | Path | None, cfg: FieldLogConfig) -> Analysis:
-    """Analyse one trial; raise :class:`InputFileError` only when no log is readable."""
+    """Analyse one trial; raise :class:`InputFileError` when no log is readable or the child log is the carrier's.
+
+    The same file, or two files with the same bytes, given as carrier and child is refused
+    (:func:`skydock.fieldlog.reader.check_distinct_logs`, the one check the CLI also uses).
+    """
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         return _analyze(carrier_path, child_path, cfg)
 
 
 def _analyze(carrier_path: str | Path, child_path: str | Path | None, cfg: FieldLogConfig) -> Analysis:
+    check_distinct_logs(carrier_path, child_path)  # a log paired with itself (or a copy) is not a trial
     problems: list[Problem] = []
     c_log = _try_read(carrier_path, "carrier", cfg, problems)
     ch_log = _try_read(child_path, "child", cfg, problems)

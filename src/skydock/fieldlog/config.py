@@ -364,6 +364,14 @@ class FieldLogConfig(_Validated):
         unit="-",
         doc="A truncated or corrupt log is an error (non-zero exit) even though what could be read is analysed.",
     )
+    data_gap_s: float = param(
+        2.0,
+        unit="s",
+        lo=0.01,
+        hi=3600.0,
+        doc="A stretch this long without a sample of any topic read is a gap in the log (logging stopped, "
+        "a dropped or damaged part): it is reported and not counted in the log's duration.",
+    )
     figure_dpi: int = param(120, unit="dpi", lo=30, hi=600, doc="Resolution of the PNG figures.")
     figure_max_points: int = param(
         4000, unit="-", lo=100, hi=1000000, doc="Plotted points per line (bin means; the analysis uses all)."

@@ -132,6 +132,8 @@ class VehicleLog:
     landed: Signal | None = None
     messages: list[tuple[float, str]] = field(default_factory=list)
     problems: list[Problem] = field(default_factory=list)
+    data_s: float | None = None  # time covered by samples (s): the span less its gaps without data
+    gaps: list[tuple[float, float]] = field(default_factory=list)  # (from, to) boot s, no sample of any topic read
 
     def describe(self) -> dict[str, Any]:
         """Summary of what was read, for ``metrics.json``."""
@@ -142,7 +144,9 @@ class VehicleLog:
             "ver_hw": self.info.get("ver_hw"),
             "ver_sw": self.info.get("ver_sw"),
             "ver_sw_branch": self.info.get("ver_sw_branch"),
-            "duration_s": self.end_s - self.start_s,
+            "duration_s": self.data_s if self.data_s is not None else self.end_s - self.start_s,
+            "span_s": self.end_s - self.start_s,
+            "data_gaps_s": [[a - self.start_s, b - self.start_s] for a, b in self.gaps],
             "integrity": self.integrity,
             "gps_topic": self.gps.topic if self.gps else None,
             "gps_layout": self.gps.layout if self.gps else None,
@@ -410,6 +414,21 @@ def robust_span(t_s: np.ndarray, gap_s: float = 60.0) -> tuple[float, float]:
     return float(t[bounds[keep[0]]]), float(t[bounds[keep[-1] + 1] - 1])
 
 
+def data_coverage(t_s: np.ndarray, lo: float, hi: float, gap_s: float) -> tuple[float, list[tuple[float, float]]]:
+    """Seconds of ``[lo, hi]`` covered by samples, and the gaps longer than ``gap_s`` between samples.
+
+    ``t_s`` are the sample times of every topic read (boot s); a stretch with no sample for more
+    than ``gap_s`` is a gap and does not count as data.
+    """
+    t = np.unique(t_s[np.isfinite(t_s) & (t_s >= lo) & (t_s <= hi)])
+    if t.size < 2:
+        return 0.0, []
+    d = np.diff(t)
+    big = d > gap_s
+    gaps = [(float(t[i]), float(t[i + 1])) for i in np.flatnonzero(big)]
+    return float(d[~big].sum()), gaps
+
+
 def _crop(log: VehicleLog) -> None:
     """Drop samples outside the log's span (damaged timestamps)."""
     lo, hi = log.start_s - 1.0, log.end_s + 1.0
@@ -504,10 +523,23 @@ def read_log(path: str | Path, role: str, cfg: FieldLogConfig) -> VehicleLog:
     stamps = [_time_s(d.data) for d in ulog.data_list if len(d.data.get("timestamp", ()))]
     if not stamps:
         raise InputFileError(f"{where}: holds no data of the topics fieldlog reads ({', '.join(ALL_TOPICS[:6])}, ...)")
-    start_s, end_s = robust_span(np.concatenate(stamps))
+    all_t = np.concatenate(stamps)
+    start_s, end_s = robust_span(all_t)
 
     info = {k: v for k, v in ulog.msg_info_dict.items() if isinstance(v, (str, int, float))}
     log = VehicleLog(role, path, info, start_s, end_s, integrity, topics, problems=problems)
+    log.data_s, log.gaps = data_coverage(all_t, start_s, end_s, cfg.data_gap_s)
+    if log.gaps:
+        longest = max(log.gaps, key=lambda g: g[1] - g[0])
+        problems.append(
+            Problem(
+                "warning",
+                where,
+                f"{len(log.gaps)} stretch(es) without data longer than {cfg.data_gap_s:g} s (longest "
+                f"{longest[1] - longest[0]:.1f} s from t = {longest[0] - start_s:.1f} s); the duration counts the "
+                f"{log.data_s:.1f} s of data present, not the {end_s - start_s:.1f} s span",
+            )
+        )
     log.gps = _read_gps(ulog)
     log.thrust = _read_thrust(ulog, cfg)
     log.mag = _read_mag(ulog)

@@ -99,6 +99,10 @@ def trial_report(res: Analysis) -> str:
     lines += _table(["Label", "Event", "t (s)", "UTC", "Confirmed", "Detected by"], ev_rows) if ev_rows else ["(none)"]
     if res.events and res.events.notes:
         lines += [""] + [f"- {n}" for n in res.events.notes]
+    lines += _attempt_lines(res) + _takeoff_landing_lines(res)
+    why = res.unanalysable_reason()
+    if why is not None:
+        lines += ["", f"**Outcome not judged** (not analysable, not a failed mission): {why}"]
     gaps = {k: v for k, v in missing.items()}
     if gaps:
         lines += ["", "## Missing values", ""] + [f"- `{k}`: {v}" for k, v in gaps.items()]
@@ -109,6 +113,57 @@ def trial_report(res: Analysis) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _t(v: Any) -> str:
+    return DASH if v is None else f"{v:.2f}"
+
+
+def _attempt_lines(res: Analysis) -> list[str]:
+    """The touchdowns of the child on the deck, each with its outcome."""
+    if not res.events or not res.events.attempts:
+        return []
+    rows = [
+        [
+            str(a.index),
+            _t(a.contact.t_s),
+            "yes" if a.contact.confirmed else "no",
+            a.outcome,
+            _t(a.liftoff_t_s),
+            a.liftoff_by or DASH,
+        ]
+        for a in res.events.attempts
+    ]
+    out = ["", "## Terminal attempts (touchdowns on the deck)", ""]
+    out += _table(["#", "touchdown t (s)", "confirmed", "outcome", "lift-off t (s)", "lift-off seen in"], rows)
+    motors = res.events.motor_transitions
+    if motors:
+        out += ["", "Child motors: " + ", ".join(f"{k} {t:.2f} s" for t, k in motors)]
+    return out
+
+
+def _takeoff_landing_lines(res: Analysis) -> list[str]:
+    """Take-off and landing by both rules (PX4's land detector, the height rule) and which one is used."""
+    if not res.events:
+        return []
+    rows = []
+    for kind in ("takeoff", "landing"):
+        ev = res.events.get(kind)
+        if ev is None:
+            continue
+        e = ev.evidence
+        rows.append(
+            [
+                kind.replace("takeoff", "take-off"),
+                _t(e.get(f"land_detector_{kind}_t_s")),
+                _t(e.get(f"height_rule_{kind}_t_s")),
+                f"{ev.t_s:.2f} ({ev.detected_by.split(' (')[0]})",
+            ]
+        )
+    if not rows:
+        return []
+    head = ["event", "PX4 land detector t (s)", "height rule t (s)", "used"]
+    return ["", "## Take-off and landing", "", *_table(head, rows)]
+
+
 @dataclass
 class ConditionSummary:
     """Per-condition aggregate of the trials' metrics."""
@@ -117,7 +172,12 @@ class ConditionSummary:
     trials: list[dict[str, Any]] = field(default_factory=list)  # each: {"trial", "metrics", "error"}
 
     def analysed(self) -> list[dict[str, Any]]:
-        return [t for t in self.trials if t.get("metrics") is not None]
+        """Trials whose outcome was judged (counted in the table)."""
+        return [t for t in self.trials if t.get("metrics") is not None and not t.get("unanalysable")]
+
+    def unanalysable(self) -> list[dict[str, Any]]:
+        """Trials read but not judged: the analysis had errors and shows no successful mission."""
+        return [t for t in self.trials if t.get("metrics") is not None and t.get("unanalysable")]
 
 
 def _aggregate(values: list[float], unit: str, fmt: str) -> str:
@@ -142,6 +202,7 @@ def condition_column(c: ConditionSummary, translating_threshold_m: float) -> dic
         translating_threshold_m,
     )
     col["Successful missions"] = _pct(sum(bool(x.get("mission_success")) for x in mets), n)
+    col["Not analysable (not counted)"] = str(len(c.unanalysable()))
     for title, key in COUNT_ROWS:
         col[title] = f"{sum(bool(x.get(key)) for x in mets)}/{n}"
     for title, key, unit, fmt in ROWS:
@@ -152,7 +213,8 @@ def condition_column(c: ConditionSummary, translating_threshold_m: float) -> dic
 def summary_table(conditions: Sequence[ConditionSummary], translating_threshold_m: float) -> str:
     """The paper's outdoor table over conditions, with the combined success count."""
     cols = [condition_column(c, translating_threshold_m) for c in conditions]
-    titles = ["Recovery mode", "Successful missions"] + [t for t, _ in COUNT_ROWS] + [t for t, *_ in ROWS]
+    titles = ["Recovery mode", "Successful missions", "Not analysable (not counted)"]
+    titles += [t for t, _ in COUNT_ROWS] + [t for t, *_ in ROWS]
     rows = [[t] + [col[t] for col in cols] for t in titles]
     total = sum(len(c.analysed()) for c in conditions)
     succ = sum(sum(bool(t["metrics"].get("mission_success")) for t in c.analysed()) for c in conditions)
@@ -167,8 +229,12 @@ def summary_table(conditions: Sequence[ConditionSummary], translating_threshold_
         f"least {translating_threshold_m:g} m.",
     ]
     if failed:
-        notes += ["", "Trials that could not be analysed (not counted):", ""]
+        notes += ["", "Trials that could not be read (not counted):", ""]
         notes += [f"- {cname}/{t['trial']}: {t.get('error')}" for cname, t in failed]
+    unjudged = [(c.name, t) for c in conditions for t in c.unanalysable()]
+    if unjudged:
+        notes += ["", "Trials read but not analysable: outcome unknown (not counted, not failures):", ""]
+        notes += [f"- {cname}/{t['trial']}: {t['unanalysable']}" for cname, t in unjudged]
     partial = [(c.name, t) for c in conditions for t in c.analysed() if t.get("errors")]
     if partial:
         notes += ["", "Trials analysed with input problems:", ""]

@@ -41,11 +41,32 @@ class Analysis:
     def status(self) -> str:
         return "partial" if self.errors() else "ok"
 
+    def unanalysable_reason(self) -> str | None:
+        """Why the mission's outcome cannot be judged from these logs (None: it can).
+
+        A success needs its events; a failure verdict needs an analysis without errors (a
+        missing topic, no synchronisation, a truncated log can hide the release or the
+        docking). So a trial with errors whose logs show no successful mission is not
+        analysable -- not a failed mission.
+        """
+        if self.carrier is None:
+            return "carrier log unreadable"
+        if self.metrics is not None and self.metrics.values.get("mission_success"):
+            return None
+        errs = self.errors()
+        if errs:
+            return errs[0].line() + (f" (+{len(errs) - 1} more)" if len(errs) > 1 else "")
+        if self.events is not None and self.events.step is None:
+            return "no carrier thrust: release and docking cannot be detected"
+        return None
+
     def to_json(self) -> dict[str, Any]:
         m = self.metrics
         return {
             "schema": SCHEMA,
             "status": self.status,
+            "outcome_judged": self.unanalysable_reason() is None,
+            "unanalysable_reason": self.unanalysable_reason(),
             "mode": self.mode,
             "inputs": self.inputs,
             "sync": self.sync,

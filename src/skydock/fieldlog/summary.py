@@ -9,8 +9,11 @@ A trial folder holds two ``.ulg`` files told apart by ``summary.carrier_name_pat
 ``summary.child_name_pattern`` (case-insensitive regular expressions on the file name; if only
 one name matches, the other file takes the other role), or a ``metrics.json`` written by
 ``skydock logs analyze`` (reused as it is). A single ``.ulg`` is analysed as a carrier-only
-trial. Each trial is analysed into ``OUT/trials/<condition>/<trial>/``; trials that cannot be
-analysed at all are listed and not counted.
+trial. Each trial is analysed into ``OUT/trials/<condition>/<trial>/``. Trials that cannot be read are
+listed and not counted; trials whose logs are readable but whose outcome cannot be judged
+(an analysis with errors that shows no successful mission:
+:meth:`~skydock.fieldlog.result.Analysis.unanalysable_reason`) are counted as *not analysable*,
+never as failed missions.
 """
 
 from __future__ import annotations
@@ -107,6 +110,10 @@ def _analyse_trial(spec: TrialSpec, out: Path, cfg: FieldLogConfig, figures: boo
                 f"{p['where']}: {p['message']}" for p in data.get("problems", []) if p["severity"] == "error"
             ]
             entry["source"] = str(spec.metrics_json)
+            if not entry["metrics"].get("mission_success") and (entry["errors"] or data.get("outcome_judged") is False):
+                entry["unanalysable"] = (
+                    data.get("unanalysable_reason") or (entry["errors"] or ["outcome not judged"])[0]
+                )
         except (OSError, ValueError, KeyError, TypeError) as exc:
             entry["error"] = f"{spec.metrics_json}: not a readable metrics.json ({type(exc).__name__})"
         return entry
@@ -124,6 +131,9 @@ def _analyse_trial(spec: TrialSpec, out: Path, cfg: FieldLogConfig, figures: boo
         entry["error"] = entry["errors"][0] if entry["errors"] else "carrier log unreadable"
     else:
         entry["metrics"] = res.metrics.values if res.metrics else None
+        why = res.unanalysable_reason()
+        if why is not None:  # readable, but the outcome cannot be judged: not a failed mission
+            entry["unanalysable"] = why
     entry["events"] = [e.as_dict() | {"evidence": None} for e in (res.events.events if res.events else [])]
     entry["output"] = str(trial_out)
     if entry["metrics"] is None and not entry.get("error"):
@@ -158,6 +168,7 @@ def summarize(
         "conditions": [{"name": c.name, "table": condition_column(c, thr), "trials": c.trials} for c in conds],
         "combined": {
             "trials_analysed": sum(len(c.analysed()) for c in conds),
+            "trials_not_analysable": sum(len(c.unanalysable()) for c in conds),
             "successful": sum(sum(bool(t["metrics"].get("mission_success")) for t in c.analysed()) for c in conds),
         },
         "problems": problems,
