@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+
+import pytest
 
 from skydock.fieldlog.synthetic import SyntheticTrial, write_pair
 
-# Real PX4 logs next to the repository (CI has ../shared, read-only); tests skip without them.
-SHARED_LOGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "px4_logs"
+# Real PX4 logs next to the repository: ../shared/data/px4_logs (CI has ../shared, read-only). The
+# tests that need them call require_shared: they fail in CI (the CI environment variable is set)
+# when the folder is missing, and skip with the reason elsewhere (README, "Tests").
+SHARED_LOGS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "px4_logs"
 REAL_FLIGHT = SHARED_LOGS / "sample_log_small.ulg"  # PX4 v1.11.2, CubeOrange, legacy GNSS layout
 REAL_SITL = SHARED_LOGS / "sample_logging_tagged_and_default_params.ulg"  # SITL, sensor_gps + vehicle_gps_position
 
@@ -57,6 +62,19 @@ TINY = SyntheticTrial(
     range_hz=5.0,
     seed=3,
 )
+
+
+def require_shared(path: Path) -> Path:
+    """``path`` (a real log under ../shared); fail loudly in CI when it is missing, skip with the reason elsewhere."""
+    if path.is_file():
+        return path
+    reason = (
+        f"real PX4 log {path.name} not found in {SHARED_LOGS} (the ../shared folder next to the repository; "
+        "see the README, 'Tests')"
+    )
+    if os.environ.get("CI"):
+        pytest.fail(f"CI is set but {reason}", pytrace=False)
+    pytest.skip(reason)
 
 
 def make_pair(root: Path, trial: SyntheticTrial, name: str) -> tuple[Path, Path]:

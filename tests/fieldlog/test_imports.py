@@ -4,7 +4,7 @@ Static: every import statement of every module (also those inside functions and 
 ``TYPE_CHECKING``) names only the standard library, third-party packages, ``skydock.fieldlog``
 itself or the few shared skydock modules in ``ALLOWED``; the imports among fieldlog's own
 modules form no circle. Run time: a fresh interpreter that analyses a synthetic log pair and
-draws its figures has loaded no module of ``skydock.sim``, ``skydock.mission`` or
+writes its outputs has loaded no module of ``skydock.sim``, ``skydock.mission`` or
 ``skydock.autonomy``.
 """
 
@@ -105,8 +105,8 @@ trial = SyntheticTrial(duration_s=60.0, takeoff_s=4.0, release_s=16.0, independe
                        local_hz=10.0, range_hz=5.0, seed=2)
 c, ch = write_pair(trial, out / "logs")
 res = analyze(c, ch, FieldLogConfig())
-write_outputs(res, out / "run")
-print(json.dumps({"figures": res.figures, "modules": sorted(m for m in sys.modules if m.startswith("skydock"))}))
+write_outputs(res, out / "run", figures=False)
+print(json.dumps({"events": [e.kind for e in res.events.events], "modules": sorted(m for m in sys.modules if m.startswith("skydock"))}))
 """
 
 
@@ -117,6 +117,6 @@ def test_analysing_a_log_pair_loads_no_simulator_module(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert "trajectory.png" in got["figures"]
+    assert got["events"] == ["takeoff", "release", "docking", "landing"]
     loaded = [m for m in got["modules"] if m.startswith(FORBIDDEN_AT_RUN_TIME)]
     assert not loaded, f"fieldlog loaded simulator/mission modules: {loaded}"

@@ -13,7 +13,7 @@ from skydock.errors import ConfigError
 from skydock.fieldlog.cli import resolve_config
 from skydock.fieldlog.synthetic import write_pair
 
-from ._common import REAL_FLIGHT, REAL_SITL, SMALL, TINY, TRANSLATING
+from ._common import REAL_FLIGHT, REAL_SITL, SMALL, TINY, TRANSLATING, require_shared
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -199,9 +199,9 @@ def test_translating_pair_report_layout(
     assert TRANSLATING.independent_flight_s == pytest.approx(63.48)
 
 
-@pytest.mark.skipif(not REAL_FLIGHT.exists(), reason="real PX4 logs not present next to the repository")
 def test_real_log_single_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The real v1.11 flight alone: trajectory, AGL, thrust, field norm; take-off/landing from the land detector."""
+    require_shared(REAL_FLIGHT)
     out = tmp_path / "real"
     rc, _, err = run(capsys, "logs", "analyze", str(REAL_FLIGHT), "--out", str(out))
     assert rc == 0, err
@@ -212,13 +212,25 @@ def test_real_log_single_mode(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert set(kinds) == {"takeoff", "landing"}
     # PX4 logged "Takeoff detected" at boot 22.68 s and "Landing detected" at 23.83 s
     assert data["metrics"]["flight_time_s"] == pytest.approx(1.15, abs=0.2)
+    # both from vehicle_land_detected (t = 0 is the log's first sample, boot 19.501 s: the land detector's);
+    # the height rule finds none: the hop never rises takeoff_agl_m (0.5 m) above the ground
+    t0_boot = 19.501444
+    for kind, boot_s in (("takeoff", 22.68), ("landing", 23.83)):
+        ev = kinds[kind]
+        assert ev["detected_by"].startswith("PX4 land detector")
+        assert ev["t_s"] == pytest.approx(boot_s - t0_boot, abs=0.02)
+        assert ev["evidence"][f"land_detector_{kind}_t_s"] == ev["t_s"]
+        assert ev["evidence"][f"height_rule_{kind}_t_s"] is None
+    assert data["inputs"]["carrier"]["duration_s"] == pytest.approx(26.826 - t0_boot, abs=0.05)
+    assert data["inputs"]["carrier"]["data_gaps_s"] == []
     assert data["metrics"]["airborne_deployment"] is False
     assert data["sync"]["carrier_clock"]["rows_used"] == 32
 
 
-@pytest.mark.skipif(not REAL_SITL.exists(), reason="real PX4 logs not present next to the repository")
 def test_real_logs_do_not_overlap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The two real logs (2021 flight, 2022 SITL) as a 'pair': a clean non-overlap error."""
+    require_shared(REAL_FLIGHT)
+    require_shared(REAL_SITL)
     out = tmp_path / "real_pair"
     rc, _, err = run(capsys, "logs", "analyze", str(REAL_FLIGHT), str(REAL_SITL), "--out", str(out), "--no-figures")
     assert rc == 2 and "do not overlap" in one_error_line(err)

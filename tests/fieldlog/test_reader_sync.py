@@ -14,7 +14,7 @@ from skydock.fieldlog.reader import GpsTrack, check_structure, read_log, robust_
 from skydock.fieldlog.sync import fit_utc_clock, interp_gapped, rolling_median
 from skydock.fieldlog.ulog_writer import ULogWriter
 
-from ._common import REAL_FLIGHT, REAL_SITL
+from ._common import REAL_FLIGHT, REAL_SITL, require_shared
 
 CFG = FieldLogConfig()
 
@@ -158,8 +158,8 @@ def test_structure_check_and_unreadable_files(tmp_path: Path, small_pair: tuple[
         read_log(tmp_path, "carrier", CFG)
 
 
-@pytest.mark.skipif(not REAL_FLIGHT.exists(), reason="real PX4 logs not present next to the repository")
 def test_real_flight_log_legacy_layout() -> None:
+    require_shared(REAL_FLIGHT)
     log = read_log(REAL_FLIGHT, "carrier", CFG)
     assert log.integrity == "ok" and not [p for p in log.problems if p.severity == "error"]
     assert log.info["ver_sw_branch"] == "v1.11.2_w_rc_sysid"
@@ -173,8 +173,8 @@ def test_real_flight_log_legacy_layout() -> None:
     assert [m for _, m in log.messages if "Takeoff" in m]
 
 
-@pytest.mark.skipif(not REAL_SITL.exists(), reason="real PX4 logs not present next to the repository")
 def test_real_sitl_log_rows_without_fix() -> None:
+    require_shared(REAL_SITL)
     log = read_log(REAL_SITL, "carrier", CFG)
     assert log.gps is not None and log.gps.topic == "vehicle_gps_position"
     assert (log.gps.fix_type == 0).any() and (log.gps.fix_type == 3).any()
