@@ -178,6 +178,30 @@ def check_structure(data: bytes) -> tuple[str, str]:
     return "ok", ""
 
 
+class _ForwardStream(io.BytesIO):
+    """The log bytes for pyulog, guarded against its resynchronisation going backwards.
+
+    After a header with an implausible size pyulog (1.3) seeks back ``2 + msg_size`` to resume
+    one byte after the header; when the payload read came up short (the file ends there) that
+    lands *before* the header and the definitions loop never ends. A relative seek that would
+    land before the last header read is moved to one byte after it, which is what pyulog means.
+    """
+
+    def __init__(self, data: bytes) -> None:
+        super().__init__(data)
+        self._header_pos = 0
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        if size == 3:  # pyulog reads every message header with read(3)
+            self._header_pos = self.tell()
+        return super().read(size)
+
+    def seek(self, pos: int, whence: int = 0, /) -> int:
+        if whence == io.SEEK_CUR and self.tell() + pos < self._header_pos:
+            return super().seek(self._header_pos + 1)
+        return super().seek(pos, whence)
+
+
 # ---------------------------------------------------------------------------- helpers
 
 
@@ -507,7 +531,7 @@ def read_log(path: str | Path, role: str, cfg: FieldLogConfig) -> VehicleLog:
     sink = io.StringIO()
     try:
         with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-            ulog = ULog(io.BytesIO(data), message_name_filter_list=list(ALL_TOPICS), disable_str_exceptions=True)
+            ulog = ULog(_ForwardStream(data), message_name_filter_list=list(ALL_TOPICS), disable_str_exceptions=True)
     except Exception as exc:  # pyulog raises many kinds on damaged input
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputFileError(f"{where}: cannot be parsed as ULog ({msg})") from None
