@@ -52,6 +52,8 @@ def test_reproduce_trains_tunes_evaluates_and_compares(tmp_path: Path, capsys: p
     assert set(comp) == set(m["controllers"]) and all(r["episodes"] == 10 for r in comp.values())
     assert m["batch_sizes"] == [10, 10]
     report = (out / "report.md").read_text()
+    assert report.startswith("# skydock reproduce: held-out evaluation in the terminal world; teacher, bc, ppo")
+    assert "20 episodes per controller" in report.splitlines()[0] and "## Glossary" in report
     assert "compensated estimator" in report and "PPO at a longer budget" in report
     summary = json.loads((out / "reproduce.json").read_text())
     assert summary["world"] == {"training": "terminal", "tuning": "terminal", "evaluation": "terminal"}

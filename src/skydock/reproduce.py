@@ -199,7 +199,12 @@ def reproduce(
         ppo = cfg.training.ppo
         full = train_metrics["full_difficulty_update"] * ppo.n_envs * ppo.n_steps
         plot_training_reward(rows[1:], full, out / FIG_TRAINING_REWARD)
-        plot_checkpoint_success(rows, out / FIG_CHECKPOINT_SUCCESS)
+        plot_checkpoint_success(
+            rows,
+            out / FIG_CHECKPOINT_SUCCESS,
+            episodes=cfg.training.checkpoint_episodes,
+            selected_update=int(train_metrics["selected_update"]),
+        )
     policy = load_policy(policy_path, name="ppo")
     # the warm start alone: this run's, or the one saved beside a given policy (never a mismatched shipped one)
     bc_path = policy_path.parent / "policy_bc.npz"
@@ -320,15 +325,17 @@ def reproduce(
         pd_gains_source=pd_source,
         progress=progress,
     )
-    if comp_metrics is not None:
-        from skydock.evaluation.report import PAPER_TARGETS, write_report
+    from skydock.evaluation.report import PAPER_TARGETS, write_report
 
+    if comp_metrics is not None:
         comparison = _compensated_comparison(comp_metrics, comp_tables, main_tables)
         sections.append(
             ("skydock's compensated estimator (beside the paper's configuration)", _compensated_section(comparison))
         )
         metrics["compensated"] = comparison
-        write_report(out, metrics, PAPER_TARGETS, sections)
+    # the report again, titled as this run (the evaluation wrote one titled as an evaluation), then the metrics
+    write_report(out, metrics, PAPER_TARGETS, sections, command="skydock reproduce")
+    if comp_metrics is not None:
         write_json_atomic(out / "metrics.json", metrics)
     total = time.perf_counter() - t0
     timing = {

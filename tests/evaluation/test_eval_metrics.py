@@ -98,3 +98,24 @@ def test_paired_comparison_counts() -> None:
     assert p["mcnemar_exact_p"] == pytest.approx(1.0)
     with pytest.raises(ValueError):
         paired_comparison("a", a, "c", {"outcome": np.array([S])})
+
+
+def test_rigid_contact_outcomes_and_touchdown_speeds() -> None:
+    """With the rigid world's contact columns: counts per contact outcome and the first-contact speed statistics
+    over the episodes that touched (NaN: no contact; the sign of the relative speed does not matter)."""
+    S = Outcome.SUCCESS
+    t = _table([S] * 5, [0.01] * 5)
+    t.update(
+        contact_hard=np.array([0.0, 1.0, 0.0, 0.0, 0.0]),
+        contact_tip_over=np.array([0.0, 0.0, 0.0, 1.0, 0.0]),
+        contact_bounce=np.array([1.0, 0.0, 0.0, 0.0, 0.0]),
+        impact_speed_m_s=np.array([-0.1, -0.4, np.nan, 0.2, -0.3]),
+    )
+    m = controller_metrics(t)
+    assert m["contact_outcomes"] == {"hard_contact": 1, "tip_over": 1, "bounce_off": 1}
+    td = m["touchdown_speed_m_s"]
+    assert td["contacts"] == 4 and td["max"] == pytest.approx(0.4)
+    assert td["median"] == pytest.approx(0.25)  # of 0.1, 0.2, 0.3, 0.4
+    assert td["p95"] == pytest.approx(0.3 + 0.85 * 0.1)  # linear interpolation at rank 0.95 * 3 = 2.85
+    assert m["unsafe_contacts"] == 2  # the hard contact and the tip-over, although both episodes succeeded
+    assert "touchdown_speed_m_s" not in controller_metrics(_table([S], [0.01]))  # no contact model: no entry

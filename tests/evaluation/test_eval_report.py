@@ -9,14 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import skydock.evaluation.report as report_mod
+from skydock.evaluation.failure_classes import CONTEXT_FLAGS, SIGNATURES
 from skydock.evaluation.report import (
     PAPER_TARGETS,
     check_paper_targets,
+    glossary_entries,
     plot_checkpoint_success,
     plot_failure_classes,
+    plot_heldout_comparison,
     plot_training_reward,
     write_report,
 )
+from skydock.sim.outcomes import Outcome
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -134,9 +139,108 @@ def test_write_report(tmp_path: Path) -> None:
     assert "**not met**" not in text
     assert "![Failure classes per controller](failure_classes.png)" in text
     assert "heldout_comparison.png" not in text  # not drawn, not linked
-    assert text.rstrip().endswith("mean reward rose.")
-    assert "## Training" in text
+    # the extra sections, then the glossary closes the report
+    assert text.index("## Training") < text.index("mean reward rose.") < text.index("## Glossary")
     m2 = metrics(0.95, 0.07, 0.784, (0.765, 0.802))
     text = write_report(tmp_path, m2, PAPER_TARGETS).read_text()
     assert text.count("**not met**") == 2
     assert np.isfinite(len(text))
+
+
+def test_report_title_names_the_run(tmp_path: Path) -> None:
+    m = {**metrics(0.99, 0.05, 0.8, (0.78, 0.82)), "world": "rigid", "seed": 7}
+    first = write_report(tmp_path, m, PAPER_TARGETS).read_text().splitlines()[0]
+    assert (
+        first
+        == "# skydock evaluate: held-out evaluation in the rigid world; ppo, pd; 2000 episodes per controller; seed 7"
+    )
+    again = write_report(tmp_path, m, PAPER_TARGETS, command="skydock reproduce").read_text()
+    assert again.startswith("# skydock reproduce: held-out evaluation in the rigid world")
+
+
+def test_glossary_explains_every_term_the_report_uses(tmp_path: Path) -> None:
+    """Every outcome, contact outcome, failure-class signature and context flag (from their defining modules, not
+    from the report) has a glossary row; the terms the issue found unexplained are there, with thresholds."""
+    m = metrics(0.99, 0.05, 0.8, (0.78, 0.82))
+    terms = glossary_entries({"failure_class_thresholds": {"sv0_run_s": 0.4}})
+    needed = {o.label for o in Outcome if o != Outcome.RUNNING} | set(SIGNATURES) | set(CONTEXT_FLAGS)
+    needed |= {"hard_contact", "tip_over", "bounce_off", "seed space", "tau_V", "s_V", "r_xy"}
+    assert needed <= set(terms), needed - set(terms)
+    assert "0.4 s" in terms["sv0_inside"]
+    assert "held-out evaluation" in terms["seed space"] and "2 = " in terms["seed space"]
+    text = write_report(tmp_path, m, PAPER_TARGETS).read_text()
+    glossary = text.split("## Glossary", 1)[1]
+    for term in ("sv0_inside", "tau_inside", "tilt_gate", "estimate_error", "gate_timeout"):
+        assert f"| `{term}` |" in glossary, term
+    body = text.split("## Glossary", 1)[0]
+    assert "seed space: 2 (held-out evaluation" in body
+
+
+def test_contact_outcomes_are_in_the_report(tmp_path: Path) -> None:
+    m = {**metrics(0.99, 0.05, 0.8, (0.78, 0.82)), "world": "rigid"}
+    for name, c in m["controllers"].items():
+        c["unsafe_contacts"] = 3 if name == "pd" else 0
+        c["contact_outcomes"] = {"hard_contact": 2 if name == "pd" else 0, "tip_over": 1 if name == "pd" else 0,
+                                 "bounce_off": 11}  # fmt: skip
+        c["touchdown_speed_m_s"] = {"contacts": 1990, "median": 0.123, "p95": 0.234, "max": 0.456}
+    text = write_report(tmp_path, m, PAPER_TARGETS).read_text()
+    section = text.split("## Contact outcomes (rigid world)", 1)[1].split("\n## ", 1)[0]
+    assert "| pd | 3 | 9 | 2 | 1 | 11 | 1990 | 0.12 | 0.23 | 0.46 |" in section
+    assert "| ppo | 0 | 9 | 0 | 0 | 11 | 1990 |" in section
+    terminal = write_report(tmp_path, {**metrics(0.99, 0.05, 0.8, (0.78, 0.82)), "world": "terminal"}).read_text()
+    assert "The terminal world has no contact model" in terminal
+
+
+class _Captured:
+    """Stands in for save_figure_atomic: keeps the figure for inspection."""
+
+    def __init__(self) -> None:
+        self.figs: list[object] = []
+
+    def __call__(self, fig: object, path: str | Path) -> Path:
+        self.figs.append(fig)
+        return Path(path)
+
+
+def test_heldout_success_axis_zoomed_with_intervals_and_the_papers_values(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Success rates of 99.2 / 99.8 / 99.95 % are told apart: the axis starts well above 0, each point has its
+    Wilson whiskers, and the paper's PPO value is drawn as a line at 99.55 %."""
+    cap = _Captured()
+    monkeypatch.setattr(report_mod, "save_figure_atomic", cap)
+    rates = {"ppo": 0.992, "ppo_long": 0.998, "teacher": 0.9995}
+    ctrl = {}
+    for name, r in rates.items():
+        lo, hi = r - 0.004, min(1.0, r + 0.002)
+        ctrl[name] = {"success_rate": r, "success_ci95": [lo, hi], "median_planar_error_m": 0.05}
+    plot_heldout_comparison({"controllers": ctrl, "episodes": 2000}, {}, tmp_path / "h.png")
+    ax = cap.figs[0].axes[0]  # type: ignore[attr-defined]
+    lo_y, hi_y = ax.get_ylim()
+    assert 90.0 < lo_y < 98.8 and hi_y >= 100.0  # zoomed, the lowest whisker (98.8 %) inside
+    ys = [y for line in ax.get_lines() for y in line.get_ydata()]
+    assert any(abs(y - 99.55) < 1e-9 for y in ys)  # the paper's value
+    whiskers = [c for c in ax.collections if c.__class__.__name__ == "LineCollection"]
+    spans = sorted(round(float(seg[1][1] - seg[0][1]), 6) for c in whiskers for seg in c.get_segments())
+    assert spans == sorted(round(100 * (min(1.0, r + 0.002) - (r - 0.004)), 6) for r in rates.values())
+
+
+def test_checkpoint_figure_marks_the_kept_policy_and_the_warm_start_band(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cap = _Captured()
+    monkeypatch.setattr(report_mod, "save_figure_atomic", cap)
+    rows = [
+        {"update": u, "transitions": u * 100, "checkpoint_success_rate": r, "checkpoint_success_ci95_low": r - 0.02,
+         "checkpoint_success_ci95_high": min(1.0, r + 0.01), "checkpoint_median_planar_error_m": 0.05 + 0.001 * u}
+        for u, r in ((0, 0.99), (4, 0.98), (8, 0.984))
+    ]  # fmt: skip
+    plot_checkpoint_success(rows, tmp_path / "c.png", episodes=256, selected_update=8)
+    ax, bx = cap.figs[0].axes[:2]  # type: ignore[attr-defined]
+    assert ax.get_ylim()[0] > 90.0  # zoomed
+    texts = [t.get_text() for t in ax.texts]
+    assert texts == ["3", "5", "4"]  # failed episodes of 256: (1 - rate) * 256 rounded
+    labels = cap.figs[0].legends[0].get_texts()  # type: ignore[attr-defined]
+    assert any("policy kept (update 8)" in t.get_text() for t in labels)
+    assert "256 episodes" in ax.get_title()
+    assert list(bx.get_lines()[0].get_ydata()) == pytest.approx([5.0, 5.4, 5.8])  # median error in cm

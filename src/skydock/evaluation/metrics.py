@@ -119,15 +119,27 @@ CONTACT_FIELDS = {"hard_contact": "contact_hard", "tip_over": "contact_tip_over"
 
 
 def _contact_outcomes(table: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    """Contact outcomes of a world that reports them (the rigid-body world), as episode counts."""
+    """Contact outcomes of a world that reports them (the rigid-body world), as episode counts, and the
+    relative vertical speed at the first foot contact (``touchdown_speed_m_s``: episodes with a contact,
+    median, 95th percentile and maximum, m/s; ``None`` without contacts)."""
     if not all(f in table for f in CONTACT_FIELDS.values()):
         return {}
-    return {
+    out: dict[str, Any] = {
         "contact_outcomes": {
             name: int(np.count_nonzero(np.nan_to_num(np.asarray(table[f], dtype=float)) > 0.5))
             for name, f in CONTACT_FIELDS.items()
         }
     }
+    if "impact_speed_m_s" in table:
+        v = np.abs(np.asarray(table["impact_speed_m_s"], dtype=float))
+        v = v[np.isfinite(v)]
+        out["touchdown_speed_m_s"] = {
+            "contacts": int(v.size),
+            "median": _quantile(v, 0.5),
+            "p95": _quantile(v, 0.95),
+            "max": float(v.max()) if v.size else None,
+        }
+    return out
 
 
 def paired_comparison(

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from skydock.evaluation.failure_classes import CLASS_TITLES, CONTEXT_FLAGS, FAILURE_CLASSES, SIGNATURES
+from skydock.rng import SEED_SPACE_CHECKPOINT, SEED_SPACE_EVAL, SEED_SPACE_MISSION, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
 from skydock.runio import save_figure_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
 
@@ -376,33 +377,44 @@ def plot_training_reward(
 
     Left: mean step reward per PPO update; right: success of the training episodes that ended in
     each update's rollout. Each point is coloured by the update's curriculum difficulty (the ramp
-    makes episodes harder, so a falling reward during the ramp is not a failure to learn); the
-    first update at full difficulty is dashed, after it a rise is learning at a fixed difficulty.
-    ``csv_rows``: dicts (numbers or CSV strings) with ``transitions``, ``mean_step_reward``,
-    ``train_success_rate`` and ``difficulty``.
+    makes episodes harder, so a falling reward during the ramp is not a failure to learn); the ramp
+    is shaded and ends at the dashed line, after which a rise is learning at a fixed difficulty. The
+    legend sits below the panels, never over the data. ``csv_rows``: dicts (numbers or CSV strings)
+    with ``transitions``, ``mean_step_reward``, ``train_success_rate`` and ``difficulty``.
     """
     from matplotlib import colormaps
     from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     rows = list(csv_rows)
     x, d = _column(rows, "transitions"), _column(rows, "difficulty")
-    fig, axes = _figure(11.0, 4.0, ncols=2)
+    fig = Figure(figsize=(11.0, 4.6), layout="constrained")
+    axes = fig.subplots(1, 2, squeeze=False)
     norm = Normalize(0.0, 1.0)
     cmap = colormaps["viridis"]
     panels = (
-        ("mean_step_reward", "mean step reward", 1.0, "PPO training: mean step reward per update"),
-        ("train_success_rate", "training-episode success (%)", 100.0, "PPO training: success of the rollout episodes"),
+        ("mean_step_reward", "mean step reward", 1.0, "(a) mean step reward per PPO update"),
+        (
+            "train_success_rate",
+            "training-episode success (%)",
+            100.0,
+            "(b) success of the rollout episodes (sampled actions)",
+        ),
     )
+    ramp = curriculum_end_transitions is not None and math.isfinite(float(curriculum_end_transitions))
     scatter = None
     for ax, (key, label, scale, title) in zip(axes[0], panels):
         y = scale * _column(rows, key)
         ok = np.isfinite(x) & np.isfinite(y)
-        ax.plot(x[ok], y[ok], color="0.6", lw=1.0, zorder=1)
+        if ramp:
+            assert curriculum_end_transitions is not None
+            ax.axvspan(0.0, float(curriculum_end_transitions), color="0.92", lw=0, zorder=0)
+            ax.axvline(float(curriculum_end_transitions), color="k", ls="--", lw=1.0, zorder=1)
+        ax.plot(x[ok], y[ok], color="0.6", lw=1.0, zorder=2)
         dd = np.where(np.isfinite(d), d, 1.0)
-        scatter = ax.scatter(x[ok], y[ok], c=dd[ok], cmap=cmap, norm=norm, s=22, zorder=2, edgecolors="none")
-        if curriculum_end_transitions is not None and math.isfinite(float(curriculum_end_transitions)):
-            ax.axvline(float(curriculum_end_transitions), color="k", ls="--", lw=1.0, label="full difficulty from here")
-            ax.legend(fontsize=8, loc="best")
+        scatter = ax.scatter(x[ok], y[ok], c=dd[ok], cmap=cmap, norm=norm, s=22, zorder=3, edgecolors="none")
         if not ok.any():
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center")
         ax.set_xlabel("PPO transitions")
@@ -415,49 +427,100 @@ def plot_training_reward(
     if scatter is not None:
         cb = fig.colorbar(scatter, ax=list(axes[0]), fraction=0.025, pad=0.02)
         cb.set_label("curriculum difficulty")
+    handles: list[Any] = [
+        Line2D([], [], color="0.6", marker="o", mfc=cmap(0.5), mec="none", label="one PPO update (colour: difficulty)")
+    ]
+    if ramp:
+        handles += [
+            Patch(color="0.92", label="curriculum ramp (episodes get harder)"),
+            Line2D([], [], color="k", ls="--", lw=1.0, label="full difficulty from here"),
+        ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
     return save_figure_atomic(fig, path)
 
 
-def plot_checkpoint_success(csv_rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """Deterministic checkpoint success at full difficulty over training, with its 95 % interval (Fig. (b)).
+def plot_checkpoint_success(
+    csv_rows: Sequence[Mapping[str, Any]],
+    path: str | Path,
+    episodes: int | None = None,
+    selected_update: int | None = None,
+) -> Path:
+    """Checkpoints over training on the same independent episodes at full difficulty (Fig. (b)).
 
-    Every checkpoint is evaluated on the same independent episodes at full difficulty, so the curve
-    shows learning without the curriculum's confound; update 0 is the warm start alone (dashed
-    reference). Rows without ``checkpoint_success_rate`` (updates not evaluated) are skipped; the x
-    axis is ``transitions`` where present, else ``update``. The y axis is zoomed to the data.
+    (a) deterministic success with its 95 % Wilson interval, beside the warm start's (update 0)
+    interval as a band: a checkpoint outside the band differs from the warm start; inside it, the
+    difference is within the noise of ``episodes`` episodes (the title says how many; with
+    ``episodes`` each point is labelled with its failure count). (b) the median final planar error
+    of the successful checkpoint episodes (cm): PPO can change precision while success stays flat.
+    ``selected_update``: the checkpoint kept as the policy (a star). Every checkpoint is evaluated on
+    the same episodes, so the curve shows learning without the curriculum's confound. Rows without
+    ``checkpoint_success_rate`` (updates not evaluated) are skipped; the x axis is ``transitions``
+    where present, else ``update``. The success axis is zoomed to the data.
     """
+    from matplotlib.figure import Figure
+
     rows = list(csv_rows)
     s = _column(rows, "checkpoint_success_rate")
     lo, hi = _column(rows, "checkpoint_success_ci95_low"), _column(rows, "checkpoint_success_ci95_high")
+    err = _column(rows, "checkpoint_median_planar_error_m")
     x = _column(rows, "transitions")
     upd = _column(rows, "update")
     xlabel = "PPO transitions"
     if not np.isfinite(x[np.isfinite(s)]).all():
         x, xlabel = upd, "PPO update"
     ok = np.isfinite(s) & np.isfinite(x)
-    fig, axes = _figure(7.0, 3.8)
-    ax = axes[0][0]
+    fig = Figure(figsize=(11.0, 4.4), layout="constrained")
+    ax, bx = fig.subplots(1, 2, squeeze=False)[0]
+    c = _COLORS["ppo"]
+    n_txt = f" ({episodes} episodes each)" if episodes else ""
     if ok.any():
         xs, ss = x[ok], 100 * s[ok]
         lo_ok, hi_ok = np.where(np.isfinite(lo[ok]), 100 * lo[ok], ss), np.where(np.isfinite(hi[ok]), 100 * hi[ok], ss)
-        ax.fill_between(xs, lo_ok, hi_ok, color=_COLORS["ppo"], alpha=0.2, lw=0, label="95 % Wilson CI")
-        ax.plot(xs, ss, color=_COLORS["ppo"], marker="o", ms=4, lw=1.4, label="checkpoint success (full difficulty)")
         start = np.flatnonzero(ok & (upd == 0))
         if start.size:
-            ax.axhline(100 * s[start[0]], color="0.3", ls="--", lw=1.0, label="warm start alone (update 0)")
-        ymin = max(0.0, float(np.nanmin(lo_ok)) - 5.0)
-        ax.set_ylim(ymin, min(100.5, max(float(np.nanmax(hi_ok)) + 3.0, ymin + 10.0)))
-        ax.legend(fontsize=8, loc="lower right")
+            j = int(start[0])
+            l0 = 100 * lo[j] if np.isfinite(lo[j]) else 100 * s[j]
+            h0 = 100 * hi[j] if np.isfinite(hi[j]) else 100 * s[j]
+            ax.axhspan(l0, h0, color="0.85", alpha=0.6, lw=0, label="warm start alone: 95 % CI")
+            ax.axhline(100 * s[j], color="0.3", ls="--", lw=1.0, label="warm start alone (update 0)")
+        ax.errorbar(xs, ss, yerr=[ss - lo_ok, hi_ok - ss], color=c, marker="o", ms=5, lw=1.4, capsize=3,
+                    elinewidth=0.9, label="checkpoint success, 95 % Wilson CI")  # fmt: skip
+        if episodes:
+            fails = np.rint((1.0 - s[ok]) * episodes).astype(int)
+            for xi, yi, k in zip(xs, hi_ok, fails):  # above the upper whisker, clear of the point and its bar
+                ax.annotate(f"{k}", (xi, yi), xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
+                            fontsize=7)  # fmt: skip
+        if selected_update is not None:
+            sel = np.flatnonzero(ok & (upd == selected_update))
+            if sel.size:
+                ax.plot(x[sel[0]], 100 * s[sel[0]], marker="*", ms=15, color="gold", mec="k", zorder=5, ls="none",
+                        label=f"policy kept (update {selected_update})")  # fmt: skip
+        ymin = max(0.0, float(np.nanmin(lo_ok)) - 2.0)
+        ax.set_ylim(ymin, min(100.8, max(float(np.nanmax(hi_ok)) + 1.0, ymin + 5.0)))
+        ok_e = ok & np.isfinite(err)
+        if ok_e.any():
+            bx.plot(x[ok_e], 100 * err[ok_e], color=c, marker="o", ms=5, lw=1.4, label="checkpoint")
+            if start.size and np.isfinite(err[start[0]]):
+                bx.axhline(100 * err[start[0]], color="0.3", ls="--", lw=1.0, label="warm start alone (update 0)")
+            bx.legend(fontsize=8, loc="best")
+        else:
+            bx.text(0.5, 0.5, "no planar errors recorded", transform=bx.transAxes, ha="center")
     else:
         ax.text(0.5, 0.5, "no checkpoint evaluations", transform=ax.transAxes, ha="center")
+        bx.text(0.5, 0.5, "no checkpoint evaluations", transform=bx.transAxes, ha="center")
         ax.set_ylim(0, 102)
-    ax.set_xlabel(xlabel)
-    if xlabel == "PPO transitions":
-        ax.xaxis.set_major_formatter(_make_formatter())
-    ax.set_ylabel("success (%)")
-    ax.set_title("Checkpoint success on independent randomized episodes")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
+    for a in (ax, bx):
+        a.set_xlabel(xlabel)
+        if xlabel == "PPO transitions":
+            a.xaxis.set_major_formatter(_make_formatter())
+        a.grid(alpha=0.3)
+    ax.set_ylabel("success (%)" + ("   [axis zoomed]" if ok.any() else ""))
+    ax.set_title(f"(a) checkpoint success at full difficulty{n_txt}" + ("\n(numbers: failed episodes)" if episodes else ""),
+                 fontsize=10)  # fmt: skip
+    bx.set_ylabel("median final planar error, successes (cm)")
+    bx.set_title("(b) checkpoint precision on the same episodes", fontsize=10)
+    if ok.any():
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=4, fontsize=8, frameon=False)
     return save_figure_atomic(fig, path)
 
 
@@ -630,7 +693,11 @@ def _campaign_section(metrics: Mapping[str, Any]) -> str:
         ("world", metrics.get("world")),
         ("episodes per controller", metrics.get("episodes")),
         ("seed", metrics.get("seed")),
-        ("seed space", f"{metrics.get('seed_space')} ({metrics.get('seed_space_name', '')})"),
+        (
+            "seed space",
+            f"{metrics.get('seed_space')} ({SEED_SPACE_NAMES.get(metrics.get('seed_space', -1), metrics.get('seed_space_name', ''))}; "
+            "disjoint from the training and tuning episodes, see the glossary)",
+        ),
         ("difficulty", metrics.get("difficulty")),
         ("batches (rows)", metrics.get("batch_sizes")),
         ("time limit (s)", metrics.get("time_limit_s")),
@@ -648,27 +715,175 @@ def _campaign_section(metrics: Mapping[str, Any]) -> str:
     return "## Campaign\n\n" + "\n".join(lines) + "\n\nResolved config: [`config.toml`](config.toml).\n"
 
 
+# Seed spaces (skydock.rng): disjoint streams of episodes, so no result is measured on what was trained on.
+SEED_SPACE_NAMES: dict[int, str] = {
+    SEED_SPACE_TRAIN: "training (warm start and PPO rollouts)",
+    SEED_SPACE_TUNE: "PD tuning",
+    SEED_SPACE_EVAL: "held-out evaluation",
+    SEED_SPACE_CHECKPOINT: "checkpoint evaluation during training",
+    SEED_SPACE_MISSION: "mission campaigns",
+}
+
+
+def _thr(metrics: Mapping[str, Any], key: str, unit: str) -> str:
+    v = (metrics.get("failure_class_thresholds") or {}).get(key)
+    return f"`{key}`" if v is None else f"`{key}` = {v:g} {unit}".rstrip()
+
+
+def glossary_entries(metrics: Mapping[str, Any]) -> dict[str, str]:
+    """Every term the report uses, explained (thresholds filled in from ``failure_class_thresholds``).
+
+    Keys: the outcomes, the contact outcomes, every failure-class signature and context flag of
+    :mod:`skydock.evaluation.failure_classes`, and the report's other terms.
+    """
+
+    def t(key: str, unit: str = "") -> str:
+        return _thr(metrics, key, unit)
+
+    return {
+        # symbols and statistics
+        "r_xy": "true planar (horizontal) distance of the child from the deck centre, m (cm in tables)",
+        "s_V": "marker-visibility flag of the observation: 1 while a fresh marker detection is available, else 0",
+        "tau_V": "age of the newest marker detection, s (grows while the marker is not seen)",
+        "tau_max": "the safety gate's largest accepted marker age (`autonomy.gate.tau_max_s`)",
+        "r_gate": "the safety gate's radius: descent below the gate height is authorised only inside it",
+        "95 % CI (Wilson)": "Wilson score interval of a success proportion; reliable near 0 % and 100 %",
+        "McNemar exact p": "two-sided exact binomial test on the discordant episodes of two controllers run on the "
+        "same episodes (paired); p < 0.05 counts as a difference",
+        "seed space": "independent episode streams (skydock.rng): "
+        + ", ".join(f"{k} = {v}" for k, v in SEED_SPACE_NAMES.items())
+        + "; a result is never measured in the space it was trained or tuned in",
+        "gate pauses": "times per episode the safety gate withdrew the descent authorisation",
+        "unsafe contact": "a touchdown outside the capture envelope (outcome `crash`), or in the rigid world a "
+        "`hard_contact` or a `tip_over`, even if the episode ended otherwise",
+        # outcomes
+        "success": "captured inside the capture envelope (`success.*`: planar radius, planar and vertical speed)",
+        "gate_timeout": "the time limit ended the episode before docking",
+        "left_deck": "left the recovery region, or went below deck level off the deck",
+        "crash": "touched the deck outside the capture envelope (too fast, off-centre or sliding)",
+        "numerical_fault": "the state became non-finite",
+        # rigid-world contacts
+        "hard_contact": "rigid world: the first foot contact came faster than the envelope's vertical speed "
+        "(`success.vertical_speed_max_m_s`)",
+        "tip_over": "rigid world: with a foot on the deck, the child tilted past the tip-over angle",
+        "bounce_off": "rigid world: after touching, the feet left the deck longer than the bounce time while not "
+        "captured (not unsafe by itself)",
+        "touchdown speed": "rigid world: relative vertical speed at the first foot contact, m/s",
+        # failure-class signatures
+        "hard_touchdown": f"a touchdown (outcome `crash`) faster than {t('touchdown_vz_m_s', 'm/s')}",
+        "offset_touchdown": f"a touchdown with r_xy above {t('touchdown_r_m', 'm')} or v_xy above "
+        f"{t('touchdown_vxy_m_s', 'm/s')}",
+        "marker_late": f"the first marker detection came later than {t('first_marker_late_s', 's')} after the "
+        "start, or never",
+        "sv0_inside": f"after first entering r_xy < 0.5 m the child waited longer than {t('sv0_run_s', 's')} with "
+        "s_V = 0 for its first marker detection (the paper's class-1 signature)",
+        "fast_over_deck_late": f"crossed the deck faster than {t('vxy_over_deck_m_s', 'm/s')} in a late-acquisition "
+        "context (far start or late first marker)",
+        "tau_inside": "the marker, once acquired, went stale again (tau_V past tau_max) inside r_xy < 0.5 m",
+        "tilt_gate": f"the carrier tilted past {t('tilt_deg', 'deg')} and the gate's tilt condition failed for "
+        f"more than {t('tilt_fail_s', 's')}",
+        "boundary_hold": f"held near the gate radius with a fresh marker and v_xy ~ 0 for longer than "
+        f"{t('boundary_hold_s', 's')} (a biased relative estimate keeps it outside)",
+        "estimate_error": f"the sustained planar estimate error exceeded {t('estimate_error_m', 'm')}",
+        "left_region": "outcome `left_deck` with none of the signatures above",
+        "time_out": "the time limit ended a gated approach with none of the signatures above",
+        "far_start": f"context flag: the episode started farther than {t('initial_radius_m', 'm')} from the deck",
+        "fast_over_deck": f"context flag: crossed the deck faster than {t('vxy_over_deck_m_s', 'm/s')}",
+    }
+
+
+def _glossary_section(metrics: Mapping[str, Any]) -> str:
+    rows = [[k if " " in k else f"`{k}`", v] for k, v in glossary_entries(metrics).items()]
+    return (
+        "## Glossary\n\n"
+        "The terms, outcomes and failure-class signatures used above (a signature is a pattern in an episode's log; "
+        "a class is labelled from the signatures it shows, see *Failure classes*).\n\n"
+        + _table(["term", "meaning"], rows)
+        + "\n"
+    )
+
+
+def _contact_section(metrics: Mapping[str, Any]) -> str:
+    """Touchdowns and contact outcomes per controller (the rigid world's contact model, else the crash count)."""
+    ctrl = metrics["controllers"]
+    if not any("contact_outcomes" in m for m in ctrl.values()):
+        return (
+            "## Contact outcomes\n\n"
+            f"The {metrics.get('world', '?')} world has no contact model: an unsafe contact is a `crash` outcome "
+            "(touchdown outside the capture envelope); see *unsafe contacts* in the results table.\n"
+        )
+    rows = []
+    for name, m in ctrl.items():
+        co = m.get("contact_outcomes") or {}
+        td = m.get("touchdown_speed_m_s") or {}
+        rows.append(
+            [
+                name,
+                m.get("unsafe_contacts", "n/a"),
+                m["outcomes"].get("crash", 0),
+                co.get("hard_contact", "n/a"),
+                co.get("tip_over", "n/a"),
+                co.get("bounce_off", "n/a"),
+                td.get("contacts", "n/a"),
+                _s(td.get("median")),
+                _s(td.get("p95")),
+                _s(td.get("max")),
+            ]
+        )
+    header = [
+        "controller",
+        "unsafe contacts",
+        "crash",
+        "hard contact",
+        "tip-over",
+        "bounce-off",
+        "episodes with a contact",
+        "touchdown speed median (m/s)",
+        "p95 (m/s)",
+        "max (m/s)",
+    ]
+    return (
+        "## Contact outcomes (rigid world)\n\n"
+        "Episode counts from MuJoCo's foot-deck contacts; touchdown speed is the relative vertical speed at the "
+        "first foot contact (the capture envelope allows < 0.35 m/s). Unsafe contacts = crash, hard contact or "
+        "tip-over (an episode counts once).\n\n" + _table(header, rows) + "\n"
+    )
+
+
+def report_title(metrics: Mapping[str, Any], command: str = "skydock evaluate") -> str:
+    """The report's title: the command, world, controllers, episodes and seed of the run."""
+    names = ", ".join(metrics.get("controllers", {})) or "no controllers"
+    return (
+        f"{command}: held-out evaluation in the {metrics.get('world', '?')} world; {names}; "
+        f"{metrics.get('episodes', '?')} episodes per controller; seed {metrics.get('seed', '?')}"
+    )
+
+
 def write_report(
     run_dir: str | Path,
     metrics: Mapping[str, Any],
     paper_targets: Sequence[PaperTarget] | None = PAPER_TARGETS,
     extra_sections: Mapping[str, str] | Sequence[tuple[str, str]] | None = None,
-    title: str = "skydock held-out evaluation",
+    title: str | None = None,
+    command: str = "skydock evaluate",
 ) -> Path:
     """Write ``run_dir/report.md`` from the metrics (the ``metrics.json`` dict); returns its path.
 
     ``paper_targets``: the numbers to compare against (None: no comparison table);
     ``extra_sections``: ``(title, markdown)`` pairs appended at the end (e.g. training).
-    Figures present in ``run_dir`` are linked.
+    ``title``: default :func:`report_title` of ``command`` (the run: world, controllers,
+    episodes, seed). Figures present in ``run_dir`` are linked; a glossary of the report's terms
+    closes it.
     """
     run_dir = Path(run_dir)
-    parts = [f"# {title}\n"]
+    parts = [f"# {title or report_title(metrics, command)}\n"]
     if metrics.get("controllers"):
         parts.append(_campaign_section(metrics))
         parts.append(_results_section(metrics))
         if paper_targets:
             parts.append(_targets_section(check_paper_targets(metrics, paper_targets)))
         parts.append(_paired_section(metrics))
+        parts.append(_contact_section(metrics))
         parts.append(_failure_section(metrics))
     figs = [
         (FIG_HELDOUT, "Held-out success (95 % CI) and planar-error CDF"),
@@ -684,5 +899,7 @@ def write_report(
         items = extra_sections.items() if isinstance(extra_sections, Mapping) else extra_sections
         for head, body in items:
             parts.append(f"## {head}\n\n{body.rstrip()}\n")
+    if metrics.get("controllers"):
+        parts.append(_glossary_section(metrics))
     text = "\n".join(p for p in parts if p)
     return write_text_atomic(run_dir / "report.md", text)
