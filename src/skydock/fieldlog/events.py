@@ -19,13 +19,21 @@ produces a visible thrust step"):
    ``separation_confirm_m`` within ``confirm_window_s`` after release, and is docked after
    docking (horizontal separation <= ``docked_horizontal_max_m``, std <= ``docked_rel_std_max_m``).
    A candidate is accepted when ``min_corroborations`` of the available checks pass (capped at
-   the number available). The accepted release is the strongest such step; docking the strongest
-   accepted rise at least ``min_independent_flight_s`` after release.
+   the number available).
+5. Terminal attempts (:class:`Attempt`): release is the *first* accepted drop; every accepted
+   rise at least ``min_independent_flight_s`` later is a touchdown; the next accepted drop or a
+   restart of the child's motors (:func:`skydock.fieldlog.attempts.motor_transitions`) while
+   the carrier is airborne is its lift-off (the attempt was aborted); docking is the last
+   touchdown without a lift-off. A retried mission thus reports docking at its final
+   touchdown, not its first.
 
-**Take-off and landing** are the carrier's first rise above and last fall below
-``takeoff_agl_m`` of its ground-referenced AGL. Labels: ``labels[0..3]`` = take-off, release,
-docking, landing (paper: A-D, M-P). Magnetic-field norm, carrier range, land detector and
-logged messages near an event are recorded as information, not used for the decision.
+**Take-off and landing** come from PX4's land detector (``vehicle_land_detected``: the first
+landed -> flying, the last flying -> landed) when the log has it, else from the height rule
+(the carrier's first rise above and last fall below ``takeoff_agl_m`` of its ground-referenced
+AGL); ``takeoff_landing_source = "height"`` uses the height rule always. Both times are in the
+evidence. Labels: ``labels[0..3]`` = take-off, release, docking, landing (paper: A-D, M-P).
+Magnetic-field norm, carrier range, land detector and logged messages near an event are
+recorded as information, not used for the decision.
 """
 
 from __future__ import annotations
