@@ -30,6 +30,7 @@ def _mission(args: argparse.Namespace) -> int:
     write_text_atomic(out / "config.toml", to_toml(cfg))
     broken: list[str] = []
     summary: dict[str, Any] = {}
+    per_scenario: dict[str, dict[str, Any]] = {}
     for s in scenarios:
         sub = out / s if len(scenarios) > 1 else out
         sub.mkdir(parents=True, exist_ok=True)
@@ -48,7 +49,11 @@ def _mission(args: argparse.Namespace) -> int:
             f"({m['meta']['wall_s']:.1f} s)"
         )
         summary[s] = {k: m[k] for k in ("trials", "successes", "success_rate", "success_ci95", "invariants_ok")}
+        per_scenario[s] = m
     if len(scenarios) > 1:
+        from skydock.mission.report import write_overview_report
+
+        write_overview_report(out, per_scenario)  # OUT/report.md above the scenarios' own reports
         write_text_atomic(out / "metrics.json", json.dumps(summary, indent=2) + "\n")
     print(f"wrote {out}")
     if broken:
