@@ -119,6 +119,16 @@ def test_docs_to_stdout_is_the_parameter_reference(capsys: pytest.CaptureFixture
     assert out == parameter_reference(load_config(None, ["sensors.marker.dropout_prob=0.25"]))
 
 
+def test_docs_without_out_prints_and_writes_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`skydock docs` alone prints the reference; nothing appears in the current directory."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["docs"]) == 0
+    assert capsys.readouterr().out == parameter_reference()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_docs_writes_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """`skydock docs --out FILE` writes the reference to FILE."""
     target = tmp_path / "parameters.md"

@@ -1261,7 +1261,7 @@ def parameter_reference(cfg: SkydockConfig | None = None) -> str:
     rows = [
         "# Parameter reference",
         "",
-        "Generated from the config tree by `skydock docs`; do not edit by hand.",
+        "Generated from the config tree by `skydock docs --out docs/parameters.md` (`make docs`); do not edit by hand.",
         "Paper section `(choice)` marks a value the paper does not give; the description says why it was chosen.",
         "",
         "| key | unit | default | allowed | paper section | description |",

@@ -275,6 +275,10 @@ def reproduce(
             missions[scenario] = m
             verdict = "held on every mission" if m["invariants_ok"] else f"BROKEN: {m.get('error', '')}"
             blocks.append(f"### {scenario}\n\n{results_table(m)}\nSafety invariants: {verdict}.")
+        from skydock.mission.report import write_overview_report
+
+        write_overview_report(out / "missions", missions, command="skydock reproduce")
+        blocks.append("Overview of the conditions: [`missions/report.md`](missions/report.md).")
         sections.append(("Full missions (paper, outdoor table)", "\n\n".join(blocks)))
     t_missions = time.perf_counter() - t0 - t_train - t_tune
     ev = eval_cfg.evaluation

@@ -30,7 +30,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 def _docs(args: argparse.Namespace) -> int:
     text = parameter_reference(load_config(args.config, args.overrides))
-    if args.out == "-":
+    if args.out is None or args.out == "-":  # no --out: stdout, never a file in the current directory
         sys.stdout.write(text)
     else:
         write_text_atomic(Path(args.out), text)
@@ -55,9 +55,15 @@ def register(sub: Any) -> None:
     p.add_argument("--skip-rigid", action="store_true", help="measure the terminal simulator only")
     p.set_defaults(func=_bench)
 
-    p = sub.add_parser("docs", help="write the parameter reference generated from the config tree")
+    p = sub.add_parser(
+        "docs",
+        help="print the parameter reference generated from the config tree (--out FILE writes it, e.g. "
+        "docs/parameters.md)",
+    )
     add_config_arguments(p)
-    p.add_argument("--out", default="docs/parameters.md", help="output Markdown file, or - for stdout")
+    p.add_argument(
+        "--out", default=None, metavar="FILE", help="output Markdown file (default: print to stdout; - is stdout too)"
+    )
     p.set_defaults(func=_docs)
 
     p = sub.add_parser("config", help="print the resolved config as TOML")
