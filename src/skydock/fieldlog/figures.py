@@ -266,23 +266,16 @@ def thrust_mag_figure(res: Analysis, path: Path) -> Path | None:
                 src = tr.log.mag.source if tr.log.mag else ""
                 ax_m.plot(t, v, color=COLORS[tr.role], lw=0.8, label=f"{tr.role} ({src})")
                 has_m = True
-        if with_events and res.events and res.events.step is not None:
+        if with_events and res.events and res.events.step is not None and np.isfinite(res.events.step.smooth).any():
             st = res.events.step
             t, v = _decimate(st.t, st.smooth, n_max)
             ax_t.plot(t, v, color="k", lw=1.0, ls=":", label="carrier, mass-proportional (detector)")
         roles = "either" if len(group) > 1 else f"the {group[0].role}"
         for ax, attr, what in ((ax_t, "thrust", "thrust"), (ax_m, "mag", "magnetometer")):
             lacking = [tr.role for tr in group if getattr(tr, attr) is None or not getattr(tr, attr)[0].size]
-            if lacking and len(lacking) < len(group):
-                ax.text(
-                    0.005,
-                    0.02,
-                    f"no data: {', '.join(lacking)} (no {what} in its log)",
-                    transform=ax.transAxes,
-                    fontsize=7,
-                    color="0.35",
-                    va="bottom",
-                )
+            if lacking and len(lacking) < len(group):  # named in the legend: an empty entry
+                for role in lacking:
+                    ax.plot([], [], color=COLORS[role], ls=":", label=f"{role}: no data (no {what} in its log)")
         ax_t.set_title(f"({letters[2 * gi]}) normalised thrust{who}", fontsize=10)
         ax_m.set_title(f"({letters[2 * gi + 1]}) magnetic-field norm{who}", fontsize=10)
         for ax, has, ylabel, why in (
