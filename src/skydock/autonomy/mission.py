@@ -313,7 +313,13 @@ class MissionSupervisor:
             ready = ret & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
             # a return after a link hold resumes the attempts already made: the limit counts them all
             exhausted = ready & (self.attempts > c.max_retries)
-            self._go(exhausted, "child", Phase.SAFE_HOLD, f"{int(c.max_retries) + 1} attempts failed: safe hold", t)
+            self._go(
+                exhausted,
+                "child",
+                Phase.SAFE_HOLD,
+                f"{int(c.max_retries) + 1} attempt{'s' if c.max_retries else ''} failed: safe hold",
+                t,
+            )
             self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
             arrive = ready & ~exhausted
             terminal_start |= arrive
@@ -391,7 +397,13 @@ class MissionSupervisor:
             back = ab & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
             exhausted = back & (self.attempts > c.max_retries)
             retry = back & ~exhausted
-            self._go(exhausted, "child", Phase.SAFE_HOLD, f"{int(c.max_retries) + 1} attempts failed: safe hold", t)
+            self._go(
+                exhausted,
+                "child",
+                Phase.SAFE_HOLD,
+                f"{int(c.max_retries) + 1} attempt{'s' if c.max_retries else ''} failed: safe hold",
+                t,
+            )
             self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
             self.attempts[retry] += 1
             terminal_start |= retry

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from skydock.evaluation.failure_classes import CLASS_TITLES, CONTEXT_FLAGS, FAILURE_CLASSES, SIGNATURES
+from skydock.progress import plural
 from skydock.rng import SEED_SPACE_CHECKPOINT, SEED_SPACE_EVAL, SEED_SPACE_MISSION, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
 from skydock.runio import save_figure_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
@@ -472,7 +473,7 @@ def plot_checkpoint_success(
     fig = Figure(figsize=(11.0, 4.4), layout="constrained")
     ax, bx = fig.subplots(1, 2, squeeze=False)[0]
     c = _COLORS["ppo"]
-    n_txt = f" ({episodes} episodes each)" if episodes else ""
+    n_txt = f" ({plural(episodes, 'episode')} each)" if episodes else ""
     if ok.any():
         xs, ss = x[ok], 100 * s[ok]
         lo_ok, hi_ok = np.where(np.isfinite(lo[ok]), 100 * lo[ok], ss), np.where(np.isfinite(hi[ok]), 100 * hi[ok], ss)
@@ -850,12 +851,16 @@ def _contact_section(metrics: Mapping[str, Any]) -> str:
     )
 
 
+def _count(n: Any, noun: str) -> str:
+    return plural(int(n), noun) if isinstance(n, int) else f"{n if n is not None else '?'} {noun}s"
+
+
 def report_title(metrics: Mapping[str, Any], command: str = "skydock evaluate") -> str:
     """The report's title: the command, world, controllers, episodes and seed of the run."""
     names = ", ".join(metrics.get("controllers", {})) or "no controllers"
     return (
         f"{command}: held-out evaluation in the {metrics.get('world', '?')} world; {names}; "
-        f"{metrics.get('episodes', '?')} episodes per controller; seed {metrics.get('seed', '?')}"
+        f"{_count(metrics.get('episodes'), 'episode')} per controller; seed {metrics.get('seed', '?')}"
     )
 
 

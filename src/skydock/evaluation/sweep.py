@@ -48,7 +48,7 @@ from skydock.controllers.registry import make_controller
 from skydock.errors import SkydockError
 from skydock.evaluation.campaign import CRN_FIELDS, DEFAULT_BATCH, EpisodeTable, evaluate_controllers
 from skydock.evaluation.metrics import outcome_counts, wilson_interval
-from skydock.progress import progress_bar
+from skydock.progress import plural, progress_bar
 from skydock.rng import SEED_SPACE_EVAL, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
 from skydock.runio import save_figure_atomic
 from skydock.sim.outcomes import Outcome
@@ -669,7 +669,7 @@ def sweep_report(metrics: Mapping[str, Any], figures: Mapping[str, str]) -> str:
         f"(seed {metrics['seed']}, seed space {metrics['seed_space_name']}, difficulty {metrics['difficulty']:g}); "
         "the same seed at every point.",
         "",
-        f"{metrics['n_points']} points, {metrics['total_episodes']} episodes, "
+        f"{plural(metrics['n_points'], 'point')}, {plural(metrics['total_episodes'], 'episode')}, "
         f"{metrics['wall_s']:.1f} s ({metrics['episodes_per_s']:.0f} episodes/s of simulation).",
         "",
         "Success is given with its 95 % Wilson interval; the planar error and the time to dock are medians over the "

@@ -16,6 +16,11 @@ from skydock.fieldlog.config import FieldLogConfig
 SECTION = "fieldlog"
 
 
+def _n(k: int, noun: str) -> str:
+    """``1 trial``, ``2 trials``."""
+    return f"{k} {noun}{'' if k == 1 else 's'}"
+
+
 def resolve_config(config_path: str | None, overrides: list[str]) -> tuple[FieldLogConfig, str]:
     """The ``fieldlog`` section of the resolved root config, and the whole config as TOML."""
     from skydock import config as root
@@ -70,7 +75,9 @@ def _cmd_summarize(args: argparse.Namespace) -> int:
     default_out = Path("runs") / f"logs-summary-{root_dir.resolve().name}"
     out = prepare_run_dir(args.out or default_out, args.force, "summary.json")
     result = summarize(root_dir, out, cfg, figures=not args.no_figures, config_toml=toml_text)
-    print(f"wrote {out}/summary.json, summary.md ({result.n_trials} trials in {len(result.conditions)} conditions)")
+    print(
+        f"wrote {out}/summary.json, summary.md ({_n(result.n_trials, 'trial')} in {_n(len(result.conditions), 'condition')})"
+    )
     if result.problems:
         more = f" (+{len(result.problems) - 1} more)" if len(result.problems) > 1 else ""
         raise SkydockError(f"{result.problems[0]}{more}; see {out}/summary.md")

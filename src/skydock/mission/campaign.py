@@ -28,6 +28,7 @@ from skydock.config import SkydockConfig
 from skydock.controllers.base import Controller
 from skydock.evaluation.metrics import wilson_interval
 from skydock.mission.trace import MissionTrace
+from skydock.progress import plural
 
 TABLE_ROWS = (
     ("airborne_deployment", "Airborne deployment"),
@@ -408,7 +409,8 @@ def write_report(path: Path, agg: dict[str, Any], results: list[MissionResult], 
     lines = [
         f"# Mission campaign: {agg['scenario']}",
         "",
-        f"{agg['trials']} randomised deploy-sortie-return-recover-descend missions in the MuJoCo rigid-body world, "
+        f"{plural(agg['trials'], 'randomised deploy-sortie-return-recover-descend mission')} in the MuJoCo "
+        "rigid-body world, "
         f"controller `{meta['controller']}`, seed {meta['seed']}, {meta['wall_s']:.1f} s wall time. Every number "
         "below except the invariants is computed from the two PX4-format ULog files of each mission "
         "(`logs/`), with the same analysis as for field logs.",
@@ -419,7 +421,7 @@ def write_report(path: Path, agg: dict[str, Any], results: list[MissionResult], 
         f"* coupled descent only after q_dock held {meta['dwell_s']:g} s, and no unauthorised descent below the gate "
         f"height: **{verdict}**",
         f"* gate-height crossings right after an immediate pause (within {meta['allowance_s']:g} s of the gate "
-        f"closing, allowed): {agg['paused_crossings']} in {agg['missions_with_paused_crossings']} missions, deepest "
+        f"closing, allowed): {agg['paused_crossings']} in {plural(agg['missions_with_paused_crossings'], 'mission')}, deepest "
         f"{100 * agg['paused_crossing_depth_max_m']:.1f} cm below the gate height",
         "",
         "## Failures and retries",
@@ -558,7 +560,7 @@ def run_campaign(
     write_report(out_dir / "report.md", agg, results, meta)
     if not agg["invariants_ok"]:
         raise InvariantViolationError(
-            f"{len(agg['invariant_violations'])} safety-invariant violations in {scenario} missions "
+            f"{plural(len(agg['invariant_violations']), 'safety-invariant violation')} in {scenario} missions "
             f"(first: {agg['invariant_violations'][0]}); results in {out_dir}"
         )
     return metrics
