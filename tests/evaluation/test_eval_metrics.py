@@ -119,3 +119,13 @@ def test_rigid_contact_outcomes_and_touchdown_speeds() -> None:
     assert td["p95"] == pytest.approx(0.3 + 0.85 * 0.1)  # linear interpolation at rank 0.95 * 3 = 2.85
     assert m["unsafe_contacts"] == 2  # the hard contact and the tip-over, although both episodes succeeded
     assert "touchdown_speed_m_s" not in controller_metrics(_table([S], [0.01]))  # no contact model: no entry
+
+
+def test_capture_vertical_speed_of_successful_episodes() -> None:
+    """|v_z| at the end of the successful episodes only (the failures' speeds are left out)."""
+    S, C = Outcome.SUCCESS, Outcome.CRASH
+    t = _table([S, S, S, C], [0.01] * 4)
+    t["final_vertical_speed_m_s"] = np.array([-0.1, -0.3, 0.2, -0.9])
+    cap = controller_metrics(t)["capture_vertical_speed_m_s"]
+    assert cap["median"] == pytest.approx(0.2) and cap["max"] == pytest.approx(0.3)
+    assert cap["p95"] == pytest.approx(0.2 + 0.9 * 0.1)  # rank 0.95 * 2 = 1.9 between 0.2 and 0.3

@@ -180,15 +180,19 @@ def test_contact_outcomes_are_in_the_report(tmp_path: Path) -> None:
     m = {**metrics(0.99, 0.05, 0.8, (0.78, 0.82)), "world": "rigid"}
     for name, c in m["controllers"].items():
         c["unsafe_contacts"] = 3 if name == "pd" else 0
+        c["capture_vertical_speed_m_s"] = {"median": 0.191, "p95": 0.262, "max": 0.301}
         c["contact_outcomes"] = {"hard_contact": 2 if name == "pd" else 0, "tip_over": 1 if name == "pd" else 0,
                                  "bounce_off": 11}  # fmt: skip
-        c["touchdown_speed_m_s"] = {"contacts": 1990, "median": 0.123, "p95": 0.234, "max": 0.456}
+        c["touchdown_speed_m_s"] = {"contacts": 40, "median": 0.123, "p95": 0.234, "max": 0.456}
     text = write_report(tmp_path, m, PAPER_TARGETS).read_text()
-    section = text.split("## Contact outcomes (rigid world)", 1)[1].split("\n## ", 1)[0]
-    assert "| pd | 3 | 9 | 2 | 1 | 11 | 1990 | 0.12 | 0.23 | 0.46 |" in section
-    assert "| ppo | 0 | 9 | 0 | 0 | 11 | 1990 |" in section
-    terminal = write_report(tmp_path, {**metrics(0.99, 0.05, 0.8, (0.78, 0.82)), "world": "terminal"}).read_text()
-    assert "The terminal world has no contact model" in terminal
+    section = text.split("## Touchdowns and contact outcomes", 1)[1].split("\n## ", 1)[0]
+    assert "| pd | 3 | 9 | 0.19 | 0.26 | 0.30 | 2 | 1 | 11 | 40 | 0.12 | 0.46 |" in section
+    assert "| ppo | 0 | 9 | 0.19 | 0.26 | 0.30 | 0 | 0 | 11 | 40 |" in section
+    terminal = {**metrics(0.99, 0.05, 0.8, (0.78, 0.82)), "world": "terminal"}
+    text = write_report(tmp_path, terminal).read_text()
+    section = text.split("## Touchdowns and contact outcomes", 1)[1].split("\n## ", 1)[0]
+    assert "the terminal world has no contact model" in section and "tip-over" not in section
+    assert "| ppo | n/a | 9 | n/a | n/a | n/a |" in section  # no capture speeds recorded in this table
 
 
 class _Captured:

@@ -88,6 +88,7 @@ def controller_metrics(table: Mapping[str, np.ndarray]) -> dict[str, Any]:
         "gate_pauses_total": int(pauses.sum()),
         "outcomes": outcome_counts(outcome),
         "unsafe_contacts": _unsafe_contacts(table, outcome),
+        **_capture_speed(table, ok),
         **_contact_outcomes(table),
     }
 
@@ -113,6 +114,21 @@ def unsafe_contact_flags(table: Mapping[str, np.ndarray]) -> np.ndarray:
 def _unsafe_contacts(table: Mapping[str, np.ndarray], outcome: np.ndarray) -> int:
     """Episodes with an unsafe contact (:func:`unsafe_contact_flags`)."""
     return int(np.count_nonzero(unsafe_contact_flags(table)))
+
+
+def _capture_speed(table: Mapping[str, np.ndarray], ok: np.ndarray) -> dict[str, Any]:
+    """|v_z| at the end of the successful episodes (the touchdown / capture speed, m/s): median, p95, max."""
+    if "final_vertical_speed_m_s" not in table:
+        return {}
+    v = np.abs(np.asarray(table["final_vertical_speed_m_s"], dtype=float)[ok])
+    v = v[np.isfinite(v)]
+    return {
+        "capture_vertical_speed_m_s": {
+            "median": _quantile(v, 0.5),
+            "p95": _quantile(v, 0.95),
+            "max": float(v.max()) if v.size else None,
+        }
+    }
 
 
 CONTACT_FIELDS = {"hard_contact": "contact_hard", "tip_over": "contact_tip_over", "bounce_off": "contact_bounce"}

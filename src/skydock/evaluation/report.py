@@ -769,7 +769,9 @@ def glossary_entries(metrics: Mapping[str, Any]) -> dict[str, str]:
         "tip_over": "rigid world: with a foot on the deck, the child tilted past the tip-over angle",
         "bounce_off": "rigid world: after touching, the feet left the deck longer than the bounce time while not "
         "captured (not unsafe by itself)",
-        "touchdown speed": "rigid world: relative vertical speed at the first foot contact, m/s",
+        "capture v_z": "vertical speed of the child relative to the deck when a successful episode ended (the "
+        "capture), m/s",
+        "first-contact speed": "rigid world: relative vertical speed at the first foot contact, m/s",
         # failure-class signatures
         "hard_touchdown": f"a touchdown (outcome `crash`) faster than {t('touchdown_vz_m_s', 'm/s')}",
         "offset_touchdown": f"a touchdown with r_xy above {t('touchdown_r_m', 'm')} or v_xy above "
@@ -805,50 +807,62 @@ def _glossary_section(metrics: Mapping[str, Any]) -> str:
 
 
 def _contact_section(metrics: Mapping[str, Any]) -> str:
-    """Touchdowns and contact outcomes per controller (the rigid world's contact model, else the crash count)."""
+    """Touchdowns per controller: the vertical speed at capture, and in the rigid world the contact outcomes
+    and the speed at the first foot contact."""
     ctrl = metrics["controllers"]
-    if not any("contact_outcomes" in m for m in ctrl.values()):
-        return (
-            "## Contact outcomes\n\n"
-            f"The {metrics.get('world', '?')} world has no contact model: an unsafe contact is a `crash` outcome "
-            "(touchdown outside the capture envelope); see *unsafe contacts* in the results table.\n"
-        )
+    rigid = any("contact_outcomes" in m for m in ctrl.values())
     rows = []
     for name, m in ctrl.items():
-        co = m.get("contact_outcomes") or {}
-        td = m.get("touchdown_speed_m_s") or {}
-        rows.append(
-            [
-                name,
-                m.get("unsafe_contacts", "n/a"),
-                m["outcomes"].get("crash", 0),
+        cap = m.get("capture_vertical_speed_m_s") or {}
+        row = [
+            name,
+            m.get("unsafe_contacts", "n/a"),
+            m["outcomes"].get("crash", 0),
+            _s(cap.get("median")),
+            _s(cap.get("p95")),
+            _s(cap.get("max")),
+        ]
+        if rigid:
+            co = m.get("contact_outcomes") or {}
+            td = m.get("touchdown_speed_m_s") or {}
+            row += [
                 co.get("hard_contact", "n/a"),
                 co.get("tip_over", "n/a"),
                 co.get("bounce_off", "n/a"),
                 td.get("contacts", "n/a"),
                 _s(td.get("median")),
-                _s(td.get("p95")),
                 _s(td.get("max")),
             ]
-        )
-    header = [
-        "controller",
-        "unsafe contacts",
-        "crash",
-        "hard contact",
-        "tip-over",
-        "bounce-off",
-        "episodes with a contact",
-        "touchdown speed median (m/s)",
-        "p95 (m/s)",
-        "max (m/s)",
-    ]
-    return (
-        "## Contact outcomes (rigid world)\n\n"
-        "Episode counts from MuJoCo's foot-deck contacts; touchdown speed is the relative vertical speed at the "
-        "first foot contact (the capture envelope allows < 0.35 m/s). Unsafe contacts = crash, hard contact or "
-        "tip-over (an episode counts once).\n\n" + _table(header, rows) + "\n"
+        rows.append(row)
+    header = ["controller", "unsafe contacts", "crash", "capture v_z median (m/s)", "p95", "max"]
+    if rigid:
+        header += [
+            "hard contact",
+            "tip-over",
+            "bounce-off",
+            "episodes with a foot contact",
+            "first-contact speed median (m/s)",
+            "max",
+        ]
+    text = (
+        "## Touchdowns and contact outcomes\n\n"
+        "Capture v_z: the vertical speed relative to the deck at the end of the successful episodes (the capture "
+        f"envelope allows < {_envelope_vz(metrics)} m/s). Unsafe contacts: `crash`"
     )
+    if rigid:
+        text += (
+            ", `hard_contact` or `tip_over` (an episode counts once). From MuJoCo's foot-deck contacts: a success "
+            "is judged by the capture envelope and then welded, often before the feet touch the deck, so only "
+            "some episodes have a foot contact; its speed is the relative vertical speed at the first one.\n\n"
+        )
+    else:
+        text += f" (the {metrics.get('world', '?')} world has no contact model).\n\n"
+    return text + _table(header, rows) + "\n"
+
+
+def _envelope_vz(metrics: Mapping[str, Any]) -> str:
+    v = (metrics.get("failure_class_thresholds") or {}).get("touchdown_vz_m_s")
+    return "0.35" if v is None else f"{v:g}"
 
 
 def _count(n: Any, noun: str) -> str:
