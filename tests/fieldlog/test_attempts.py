@@ -56,9 +56,11 @@ def test_compare_attempts_pairs_in_time_and_names_each_disagreement() -> None:
     assert extra["disagreements"] == ["touchdown at 40.00 s in the logs (aborted) has no reference touchdown"]
 
 
-# a payload-like rise of the carrier's thrust (+13.6 %, as the docking) for 12 s while the child flies
-# its sortie ~40 m away: the child's thrust does not fall, its range stays high, the separation large
-BUMP = SMALL.replace(carrier_thrust_steps=((62.0, 74.0, 1.9 / 14.0),), seed=11)
+# a payload-like rise of the carrier's thrust (+20 %, larger than the docking's +13.6 %) for 12 s while
+# the child flies its sortie ~40 m away: the child's thrust does not fall, its range stays high, the
+# separation is large. Being the larger step, a reading that takes the strongest rise as the docking
+# would report it.
+BUMP = SMALL.replace(carrier_thrust_steps=((62.0, 74.0, 0.20),), seed=11)
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +83,10 @@ def test_a_carrier_step_the_child_contradicts_is_not_a_touchdown(bump_pair: tupl
 
 
 def test_without_the_child_log_the_same_step_is_an_unconfirmed_touchdown(bump_pair: tuple[Path, Path]) -> None:
-    """Corroboration is what refuses it: the carrier's log alone reads the bump as a touchdown and a lift-off."""
+    """Corroboration is what refuses it: the carrier's log alone reads the bump as a touchdown and a lift-off.
+
+    The docking is still the last touchdown (the one without a lift-off), not the larger bump.
+    """
     truth = expected(BUMP)
     res = analyze(bump_pair[0], None, CFG)
     assert res.events is not None
@@ -90,3 +95,8 @@ def test_without_the_child_log_the_same_step_is_an_unconfirmed_touchdown(bump_pa
     assert att[0].contact.t_s == pytest.approx(62.0, abs=T_EVENT_S) and not att[0].contact.confirmed
     assert att[0].liftoff_t_s == pytest.approx(74.0, abs=T_EVENT_S)
     assert att[1].contact.t_s == pytest.approx(truth["docking_s"], abs=T_EVENT_S)
+    # release is the first drop, not the bump's end (a larger drop): independent flight as the truth
+    rel = res.events.get("release")
+    assert rel is not None and rel.t_s == pytest.approx(truth["release_s"], abs=T_EVENT_S)
+    assert res.metrics is not None
+    assert res.metrics.values["independent_flight_s"] == pytest.approx(truth["independent_flight_s"], abs=T_EVENT_S)

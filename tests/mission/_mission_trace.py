@@ -17,7 +17,8 @@ child hovering; the carrier descends alone from 100 s.
 Terminal from 62 s; the child touches down at 69 s (VERIFY) and its motors stop, docking is not
 confirmed and it lifts off at 73 s (ABORT_CLIMB, motors restart), climbs to 2.5 m, the second
 attempt starts at 76 s and touches down at 81.5 s (VERIFY), verified at 83.5 s (DESCENT); the
-stack descends from 96 s and lands at 108 s as in the nominal mission.
+stack descends from 96 s and lands at 108 s as in the nominal mission. ``docked_idle_s`` delays
+the child's motor stop after the final touchdown (an autopilot's disarm delay).
 """
 
 from __future__ import annotations
@@ -124,8 +125,12 @@ def _transitions(t: np.ndarray, phase: np.ndarray, vehicle: str) -> list[PhaseTr
     ]
 
 
-def make_trace(redock: bool = True, seed: int = 5, *, retry: bool = False) -> MissionTrace:
-    """The test mission (see the module docstring); ``retry`` needs ``redock``."""
+def make_trace(redock: bool = True, seed: int = 5, *, retry: bool = False, docked_idle_s: float = 1.0) -> MissionTrace:
+    """The test mission (see the module docstring); ``retry`` needs ``redock``.
+
+    ``docked_idle_s``: the child's motors idle this long after the final touchdown before they
+    stop (an autopilot's disarm delay).
+    """
     assert redock or not retry
     rng = np.random.default_rng(seed)
     contact_s = RETRY_CONTACTS_S[1] if retry else CONTACT_S
@@ -208,7 +213,7 @@ def make_trace(redock: bool = True, seed: int = 5, *, retry: bool = False) -> Mi
     )
     if redock:
         t_ch = np.where(t >= contact_s, _ramp(t, contact_s, contact_s + 0.5, HOVER_CHILD, IDLE), t_ch)
-        ch_armed &= t < contact_s + 1.0
+        ch_armed &= t < contact_s + docked_idle_s
     if retry:  # first touchdown: spool down, motors stop; restart at the abort and spool up
         c1, lift = RETRY_CONTACTS_S[0], RETRY_LIFTOFF_S
         t_ch = np.where((t >= c1) & (t < lift), _ramp(t, c1, c1 + 0.5, HOVER_CHILD, IDLE), t_ch)

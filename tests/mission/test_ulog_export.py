@@ -319,9 +319,14 @@ def test_mission_without_redocking(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t7_carrier.ulg", "t7_child.ulg"]
 
 
-def test_retried_mission_reports_docking_at_the_second_touchdown(tmp_path: Path) -> None:
-    """Issue 11's retried mission: touchdown at 69 s, motors stop, lift-off at 73 s, docking at 81.5 s."""
-    tr = make_trace(retry=True)
+@pytest.mark.parametrize("docked_idle_s", [1.0, 3.5])
+def test_retried_mission_reports_docking_at_the_second_touchdown(tmp_path: Path, docked_idle_s: float) -> None:
+    """Issue 11's retried mission: touchdown at 69 s, motors stop, lift-off at 73 s, docking at 81.5 s.
+
+    The child's motors stop 1 s or 3.5 s (a disarm delay) after the final touchdown; either stop is
+    matched to it.
+    """
+    tr = make_trace(retry=True, docked_idle_s=docked_idle_s)
     c1, c2 = RETRY_CONTACTS_S
     res = analyze_mission_logs(*write_mission_logs(tr, tmp_path), CFG)
     assert res["mission_success"] is True and res["redocking"] is True
