@@ -125,12 +125,12 @@ def save_figure_atomic(fig: Any, path: str | Path, dpi: int = 120) -> Path:
     return write_bytes_atomic(path, buf.getvalue())
 
 
-def prepare_run_dir(path: str | Path, force: bool = False, marker: str = "metrics.json") -> Path:
-    """Create the run folder; refuse to reuse one holding ``marker`` unless ``force``.
+def make_run_dir(path: str | Path) -> Path:
+    """Create the folder ``path`` (and its parents) and check that a file can be written in it.
 
-    The folder must be creatable and writable: a file is created in it and removed, so an
-    output under ``/proc``, on a read-only disk or below a file fails here, before any
-    work, with one :class:`~skydock.errors.SkydockError` line.
+    A file is created in it and removed, so an output under ``/proc``, on a read-only disk or
+    below a file fails here, before any work, with one :class:`~skydock.errors.SkydockError`
+    line naming the folder.
     """
     if not str(path).strip():  # Path("") would be the current folder
         raise SkydockError("output folder name is empty; give a folder")
@@ -138,8 +138,6 @@ def prepare_run_dir(path: str | Path, force: bool = False, marker: str = "metric
     try:
         if path.exists() and not path.is_dir():
             raise SkydockError(f"output path {path} exists and is not a folder")
-        if (path / marker).exists() and not force:
-            raise SkydockError(f"output folder {path} already holds results ({marker}); use --force to overwrite")
         path.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".skydock-write-probe.", dir=path)
         os.close(fd)
@@ -148,3 +146,16 @@ def prepare_run_dir(path: str | Path, force: bool = False, marker: str = "metric
         reason = getattr(exc, "strerror", None) or str(exc)
         raise SkydockError(f"output folder {path} cannot be created or written ({reason})") from None
     return path
+
+
+def prepare_run_dir(path: str | Path, force: bool = False, marker: str = "metrics.json") -> Path:
+    """Create the run folder (:func:`make_run_dir`); refuse to reuse one holding ``marker`` unless ``force``."""
+    if str(path).strip():
+        p = Path(path)
+        try:
+            holds = p.is_dir() and (p / marker).exists()
+        except (OSError, ValueError):
+            holds = False
+        if holds and not force:
+            raise SkydockError(f"output folder {p} already holds results ({marker}); use --force to overwrite")
+    return make_run_dir(path)

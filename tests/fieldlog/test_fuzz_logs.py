@@ -42,7 +42,7 @@ from skydock.fieldlog.analysis import analyze, write_outputs
 from skydock.fieldlog.config import FieldLogConfig
 from skydock.fieldlog.synthetic import write_pair
 
-from ._common import REAL_FLIGHT, REAL_SITL, TINY
+from ._common import REAL_FLIGHT, REAL_SITL, TINY, require_shared
 
 CFG = FieldLogConfig()
 CASE_LIMIT_S = 30.0  # a normal case takes ~0.2 s; only a hang reaches this
@@ -379,16 +379,6 @@ SOURCES = ("synthetic", "synthetic_alt", "real_flight", "real_sitl")
 def pairs(tiny_pair: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Path]]:
     """The synthetic sources: the tiny trial and the same with the other PX4 layouts and topics."""
     return {"synthetic": tiny_pair, "synthetic_alt": write_pair(TINY_ALT, tmp_path_factory.mktemp("fuzz") / "alt")}
-
-
-def require_shared(path: Path) -> None:
-    """Real logs live in ../shared: fail in CI (it has them), skip with the reason elsewhere."""
-    if path.is_file():
-        return
-    reason = f"real PX4 log {path} is missing (the tests that need ../shared/data/px4_logs are listed in the README)"
-    if os.environ.get("CI"):
-        pytest.fail(f"CI is set but {reason}")
-    pytest.skip(reason)
 
 
 def source_cases(source: str, pairs: dict[str, tuple[Path, Path]], n: int = CASES_PER_SOURCE) -> list[Case]:

@@ -10,9 +10,13 @@ command line and the config allow the same values and the numbers live in one pl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
+import os
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 
 from skydock.config_base import _type_hints
 from skydock.errors import InputFileError
@@ -142,3 +146,36 @@ def controller_list(text: str) -> str:
     if not names:
         raise argparse.ArgumentTypeError(f"the list is empty; choose from {', '.join(CONTROLLER_NAMES)}")
     return ",".join(names)
+
+
+def output_dir(text: str) -> Path:
+    """A run folder that can be created and written: checked at parse time, before any work, and left as it was.
+
+    Missing folders are created to write a probe file and removed again, so an output under
+    ``/proc``, on a read-only disk, below a regular file or with an empty name is one error line.
+    """
+    if not str(text).strip():  # Path("") would be the current folder
+        raise argparse.ArgumentTypeError("output folder name is empty; give a folder")
+    path = Path(text)
+    created: list[Path] = []
+    try:
+        if path.exists() and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"output path {path} exists and is not a folder")
+        missing, q = [], path
+        while not q.exists() and q != q.parent:
+            missing.append(q)
+            q = q.parent
+        for d in reversed(missing):
+            d.mkdir()
+            created.append(d)
+        fd, probe = tempfile.mkstemp(prefix=".skydock-write-probe.", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise argparse.ArgumentTypeError(f"output folder {path} cannot be created or written ({reason})") from None
+    finally:
+        for d in reversed(created):
+            with contextlib.suppress(OSError):
+                d.rmdir()
+    return path

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_float, config_int, config_int_from, controller_list, input_file
+from skydock.commands.argtypes import config_float, config_int, config_int_from, controller_list, input_file, output_dir
 from skydock.config import SkydockConfig, load_config, to_toml
 from skydock.controllers.base import Controller
 from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
@@ -409,7 +409,7 @@ def register(sub: Any) -> None:
         help="simulation world: the MuJoCo rigid-body model (rigid) or the first-order terminal surrogate "
         "(default: evaluation.world, rigid)",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="run folder")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir, help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_evaluate)

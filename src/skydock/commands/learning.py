@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_int, config_int_from, input_file
+from skydock.commands.argtypes import config_int, config_int_from, input_file, output_dir
 from skydock.config import SkydockConfig, load_config, to_toml, with_overrides
 from skydock.runio import prepare_run_dir, write_text_atomic
 
@@ -84,7 +84,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     p = sub.add_parser("train", help="behaviour-cloning warm start + PPO, in MuJoCo (default) or the surrogate")
     add_config_arguments(p)
-    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--out", required=True, type=output_dir, help="run folder")
     p.add_argument(
         "--seed", type=config_int("training.seed"), default=None, help="training seed (overrides training.seed)"
     )
@@ -105,7 +105,7 @@ def register(sub: Any) -> None:
         "--world", choices=("rigid", "terminal"), default=None, help="tuning world (default tuning.world, rigid)"
     )
     p.add_argument("--seed", type=config_int("tuning.seed"), default=None, help="tuning seed (overrides tuning.seed)")
-    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--out", required=True, type=output_dir, help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_tune)
@@ -114,7 +114,7 @@ def register(sub: Any) -> None:
         "reproduce", help="the main job: train, tune the PD baseline, evaluate held-out, write the report"
     )
     add_config_arguments(p)
-    p.add_argument("--out", default="runs/reproduce", help="run folder (default runs/reproduce)")
+    p.add_argument("--out", type=output_dir, default="runs/reproduce", help="run folder (default runs/reproduce)")
     p.add_argument(
         "--policy", type=input_file("policy file"), default=None, help="skip training and evaluate this policy file"
     )

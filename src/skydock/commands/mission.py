@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_int, input_file
+from skydock.commands.argtypes import config_int, input_file, output_dir
 from skydock.config import load_config, to_toml
 from skydock.errors import SkydockError
 from skydock.mission.config import SCENARIOS
@@ -82,7 +82,7 @@ def register(sub: Any) -> None:
     p.add_argument("--policy", type=input_file("policy file"), default=None, help="policy file for --controller ppo")
     p.add_argument("--gps-layout", choices=("v115", "legacy"), default="v115", help="GNSS message layout of the logs")
     p.add_argument("--keep-traces", action="store_true", help="also save each mission's trace (.npz, for render)")
-    p.add_argument("--out", type=Path, default=Path("runs/mission"), help="run folder")
+    p.add_argument("--out", type=output_dir, default=Path("runs/mission"), help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite results in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_mission)

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_int, input_file
+from skydock.commands.argtypes import config_int, input_file, output_dir
 from skydock.errors import SkydockError
 
 VIDEO_NAME = "mission.mp4"
@@ -149,7 +149,9 @@ def register(sub: Any) -> None:
         metavar="N",
         help="mission seed with --scenario (default 0)",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="run folder for mission.mp4 and render.json")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", type=output_dir, help="run folder for mission.mp4 and render.json"
+    )
     p.add_argument("--width", default="640", metavar="PX", help="video width, even (default 640)")
     p.add_argument("--height", default="480", metavar="PX", help="video height, even (default 480)")
     p.add_argument("--fps", default="30", metavar="HZ", help="video frames per second of mission time (default 30)")

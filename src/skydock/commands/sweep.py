@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_int, controller_list, input_file
+from skydock.commands.argtypes import config_int, controller_list, input_file, output_dir
 from skydock.config import SkydockConfig, load_config, to_toml
 from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
 from skydock.errors import SkydockError
@@ -176,7 +176,7 @@ def register(sub: Any) -> None:
         default=None,
         help="campaign seed in the held-out seed space, the same at every point (default: evaluation.seed)",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="run folder")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir, help="run folder")
     p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary on stderr")
     p.set_defaults(func=_sweep)
