@@ -209,7 +209,7 @@ def plot_heldout_comparison(
     ax, bx = axes[0]
     names = list(metrics["controllers"])
     lows: list[float] = []
-    paper_drawn = False
+    paper_lines: list[tuple[Any, str]] = []
     for i, name in enumerate(names):
         m = metrics["controllers"][name]
         rate = m["success_rate"] or 0.0
@@ -231,10 +231,9 @@ def plot_heldout_comparison(
                     va="center", fontsize=9)  # fmt: skip
         for t in targets:
             if t.controller == name and t.metric == "success_rate" and t.value is not None:
-                ax.plot([i - 0.35, i + 0.35], [100 * t.value] * 2, "k--", lw=1.2,
-                        label=None if paper_drawn else "the paper's value")  # fmt: skip
+                (line,) = ax.plot([i - 0.35, i + 0.35], [100 * t.value] * 2, "k--", lw=1.2)
+                paper_lines.append((line, f"{name} {100 * t.value:.2f} %"))
                 lows.append(100 * t.value)
-                paper_drawn = True
     ax.set_xticks(range(len(names)), names)
     ax.set_xlim(-0.6, len(names) - 0.4)
     ymin = max(0.0, min(lows) - 3.0) if lows else 0.0
@@ -242,8 +241,9 @@ def plot_heldout_comparison(
     ax.set_ylabel("held-out success (%)" + ("  [axis zoomed]" if ymin > 0 else ""))
     ax.set_title(f"Success over {metrics.get('episodes', '?')} common episodes (95 % Wilson CI)")
     ax.grid(axis="y", alpha=0.3)
-    if paper_drawn:
-        ax.legend(fontsize=8, loc="lower left")
+    if paper_lines:
+        ax.legend([paper_lines[0][0]], ["the paper: " + ", ".join(lab for _, lab in paper_lines)], fontsize=8,
+                  loc="lower left")  # fmt: skip
 
     median_paper = next((t.value for t in targets if t.metric == "median_planar_error_m" and t.value is not None), None)
     for i, name in enumerate(names):
@@ -306,39 +306,55 @@ def plot_failure_classes(metrics: Mapping[str, Any], path: str | Path) -> Path:
 def plot_traces(
     tables: Mapping[str, Any], path: str | Path, tau_max_s: float | None = None, r_gate_m: float | None = None
 ) -> Path | None:
-    """Per-step traces of the first few episodes of each controller (None if none recorded)."""
+    """Per-step traces of the first few episodes of each controller (None if none recorded).
+
+    Panels: true r_xy (log), gap to the deck, tau_V, and the gate's authorisation (one row per episode,
+    grouped and labelled by controller). One legend, right of the panels, never over the data.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
     have = [(n, t) for n, t in tables.items() if getattr(t, "traces", None)]
     if not have:
         return None
-    fig, axes = _figure(11.0, 7.5, nrows=4)
+    fig = Figure(figsize=(12.0, 7.8), layout="constrained")
+    axes = fig.subplots(4, 1, squeeze=False, sharex=True)
     ax_r, ax_h, ax_tau, ax_g = (a[0] for a in axes)
+    handles: list[Any] = []
+    centres: list[float] = []
+    k_max = 0
     for i, (name, t) in enumerate(have):
         tr, c = t.traces, _color(name, i)
         k = tr["t_s"].shape[0]
+        k_max = max(k_max, k)
         for j in range(k):
             ts = tr["t_s"][j]
-            lab = name if j == 0 else None
-            ax_r.plot(ts, np.maximum(100 * tr["planar_error_m"][j], 0.1), color=c, lw=0.9, alpha=0.7, label=lab)
+            ax_r.plot(ts, np.maximum(100 * tr["planar_error_m"][j], 0.1), color=c, lw=0.9, alpha=0.7)
             ax_h.plot(ts, tr["gap_m"][j], color=c, lw=0.9, alpha=0.7)
             ax_tau.plot(ts, tr["tau_V_s"][j], color=c, lw=0.9, alpha=0.7)
             ax_g.step(ts, tr["gate_authorized"][j] * 0.8 + 1.0 * (i * k + j), where="post", color=c, lw=0.9)
+        centres.append(i * k + 0.5 * k)
+        handles.append(Line2D([], [], color=c, lw=1.5, label=f"{name} ({k} episodes)"))
     if r_gate_m is not None:
-        ax_r.axhline(100 * r_gate_m, color="k", ls="--", lw=0.8, label="r_gate")
+        ax_r.axhline(100 * r_gate_m, color="k", ls="--", lw=0.8)
+        handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label="r_gate / tau_max (gate limits)"))
     if tau_max_s is not None:
-        ax_tau.axhline(tau_max_s, color="k", ls="--", lw=0.8, label="tau_max")
-        ax_tau.legend(fontsize=8, loc="upper right")
+        ax_tau.axhline(tau_max_s, color="k", ls="--", lw=0.8)
+        if r_gate_m is None:
+            handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label="tau_max (gate limit)"))
     ax_r.set_ylabel("true r_xy (cm)")
     ax_r.set_yscale("log")
-    ax_r.legend(fontsize=8, loc="upper right")
     ax_h.set_ylabel("gap to deck (m)")
     ax_tau.set_ylabel("tau_V (s)")
-    ax_g.set_ylabel("gate open\n(one row/episode)")
-    ax_g.set_yticks([])
+    ax_g.set_ylabel("gate open\n(step up = open)")
+    ax_g.set_yticks(centres, [n for n, _ in have], fontsize=8)
     ax_g.set_xlabel("time (s)")
     for a in (ax_r, ax_h, ax_tau, ax_g):
         a.grid(alpha=0.3)
-    ax_r.set_title("Representative held-out episodes (same episodes for every controller)")
-    fig.tight_layout()
+    ax_r.set_title(
+        f"Representative held-out episodes: the first {k_max} of the campaign, the same for every controller"
+    )
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8)
     return save_figure_atomic(fig, path)
 
 
