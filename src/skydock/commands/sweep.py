@@ -126,7 +126,8 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"pd gains: {pd_source}", file=sys.stderr)
     if not args.quiet:
         print(
-            f"wrote {args.out}: {metrics['n_points']} points x {len(names)} controllers x {args.episodes} episodes "
+            f"wrote {args.out}: {metrics['n_points']} point{'s' * (metrics['n_points'] != 1)} x {len(names)} controller"
+            f"{'s' * (len(names) != 1)} x {args.episodes} episode{'s' * (args.episodes != 1)} "
             f"({metrics['wall_s']:.1f} s)",
             file=sys.stderr,
         )

@@ -665,7 +665,7 @@ def sweep_report(metrics: Mapping[str, Any], figures: Mapping[str, str]) -> str:
         "",
         f"One-at-a-time sweep in the **{metrics['world']}** world: each parameter is varied over its values with "
         "every other value at the resolved config (`config.toml`). At every point all controllers "
-        f"({', '.join(metrics['controllers'])}) run on the same {metrics['episodes']} held-out episodes "
+        f"({', '.join(metrics['controllers'])}) run on the same {plural(metrics['episodes'], 'held-out episode')} "
         f"(seed {metrics['seed']}, seed space {metrics['seed_space_name']}, difficulty {metrics['difficulty']:g}); "
         "the same seed at every point.",
         "",
