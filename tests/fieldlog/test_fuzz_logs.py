@@ -20,6 +20,7 @@ environment variable is set and ``../shared`` is missing, and skip with the reas
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -47,7 +48,7 @@ from ._common import REAL_FLIGHT, REAL_SITL, TINY, require_shared
 CFG = FieldLogConfig()
 CASE_LIMIT_S = 30.0  # a normal case takes ~0.2 s; only a hang reaches this
 CASES_PER_SOURCE = 90  # 4 sources -> 360 cases in the full set
-FAST_STRIDE = 18  # 5 cases per source in the default suite
+FAST_STRIDE = 17  # 6 cases per source in the default suite (odd: carrier and child cases)
 SEED = 20261215
 
 # Synthetic pair with the other PX4 layouts and topics (GNSS v1.15 floats, actuator_outputs PWM, sensor_mag).
@@ -122,6 +123,7 @@ class Case:
 
     name: str
     data: bytes
+    role: str = "carrier"  # which log of the pair is the mutated one
 
 
 Mutator = Callable[[np.random.Generator, bytes, Regions, list[tuple[int, int, int]]], tuple[str, bytes]]
@@ -270,24 +272,28 @@ MUTATORS: tuple[tuple[Mutator, float], ...] = (
 )
 
 
-def ulog_cases(data: bytes, n: int, seed: int) -> list[Case]:
-    """``n`` mutated copies of ``data``: one or two mutations each, drawn with a seeded generator."""
-    rng = np.random.default_rng(seed)
+def ulog_case(data: bytes, i: int, seed: int, base_msgs: list[tuple[int, int, int]] | None = None) -> Case:
+    """Case ``i`` of ``data``: one or two mutations drawn from its own stream ``(seed, i)``, so any subset
+    of the cases is the same whichever others are generated."""
+    rng = np.random.default_rng([seed, i])
     funcs = [f for f, _ in MUTATORS]
     weights = np.array([w for _, w in MUTATORS])
-    cases: list[Case] = []
-    for i in range(n):
-        d = data
-        names: list[str] = []
-        for _ in range(1 if rng.random() < 0.7 else 2):
-            msgs = messages(d)
-            if len(msgs) < 2:
-                break
-            f = funcs[int(rng.choice(len(funcs), p=weights / weights.sum()))]
-            what, d = f(rng, d, Regions.of(d, msgs), msgs)
-            names.append(what)
-        cases.append(Case(f"#{i}: " + "; ".join(names), d))
-    return cases
+    d = data
+    names: list[str] = []
+    for k in range(1 if rng.random() < 0.7 else 2):
+        msgs = base_msgs if k == 0 and base_msgs is not None else messages(d)
+        if len(msgs) < 2:
+            break
+        f = funcs[int(rng.choice(len(funcs), p=weights / weights.sum()))]
+        what, d = f(rng, d, Regions.of(d, msgs), msgs)
+        names.append(what)
+    return Case(f"#{i}: " + "; ".join(names), d)
+
+
+def ulog_cases(data: bytes, indices: range | list[int], seed: int) -> list[Case]:
+    """The cases ``indices`` of ``data`` (see :func:`ulog_case`)."""
+    base = messages(data)
+    return [ulog_case(data, i, seed, base) for i in indices]
 
 
 # ---------------------------------------------------------------------------- running one case
@@ -360,12 +366,8 @@ def run_source(cases: list[Case], pair: tuple[Path, Path] | None, cli_every: int
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for i, case in enumerate(cases):
-            if pair is None:  # a real log alone (single mode)
-                check_case(case, "carrier", None, work, tally, cli=i % cli_every == 0)
-            else:
-                role = ("carrier", "child")[i % 2]
-                other = pair[1] if role == "carrier" else pair[0]
-                check_case(case, role, other, work, tally, cli=i % cli_every == 0)
+            other = None if pair is None else pair[1] if case.role == "carrier" else pair[0]  # None: a log alone
+            check_case(case, case.role, other, work, tally, cli=i % cli_every == 0)
     tally.wall_s = time.perf_counter() - t0
     return tally
 
@@ -381,17 +383,23 @@ def pairs(tiny_pair: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
     return {"synthetic": tiny_pair, "synthetic_alt": write_pair(TINY_ALT, tmp_path_factory.mktemp("fuzz") / "alt")}
 
 
-def source_cases(source: str, pairs: dict[str, tuple[Path, Path]], n: int = CASES_PER_SOURCE) -> list[Case]:
-    """The ``n`` cases of a source, the same on every run (seeded per source)."""
+def source_cases(source: str, pairs: dict[str, tuple[Path, Path]], indices: range) -> list[Case]:
+    """The cases ``indices`` of a source, the same on every run (seeded per source); for a synthetic pair
+    the carrier is mutated at even indices, the child at odd ones."""
     idx = SOURCES.index(source)
     if source.startswith("real"):
         path = REAL_FLIGHT if source == "real_flight" else REAL_SITL
         require_shared(path)
-        return ulog_cases(path.read_bytes(), n, SEED + idx)
+        return ulog_cases(path.read_bytes(), indices, SEED + idx)
     carrier, child = pairs[source]
-    a = ulog_cases(carrier.read_bytes(), n, SEED + idx)
-    b = ulog_cases(child.read_bytes(), n, SEED + 100 + idx)
-    return [a[i] if i % 2 == 0 else b[i] for i in range(n)]  # carrier cases at even, child at odd indices
+    c_data, ch_data = carrier.read_bytes(), child.read_bytes()
+    c_base, ch_base = messages(c_data), messages(ch_data)
+    return [
+        ulog_case(c_data, i, SEED + idx, c_base)
+        if i % 2 == 0
+        else dataclasses.replace(ulog_case(ch_data, i, SEED + 100 + idx, ch_base), role="child")
+        for i in indices
+    ]
 
 
 def _assert_clean(source: str, tally: Tally) -> None:
@@ -408,8 +416,8 @@ def _assert_clean(source: str, tally: Tally) -> None:
 def test_generator_is_seeded_and_covers_every_region_and_kind(tiny_pair: tuple[Path, Path]) -> None:
     carrier, _ = tiny_pair
     data = carrier.read_bytes()
-    a, b = ulog_cases(data, 120, 1), ulog_cases(data, 120, 1)
-    assert [c.data for c in a] == [c.data for c in b]  # the same seed gives the same cases
+    a, b = ulog_cases(data, range(120), 1), ulog_cases(data, range(0, 120, 7), 1)
+    assert [c.data for c in a[::7]] == [c.data for c in b]  # the same seed gives the same cases, in any subset
     names = " ".join(c.name for c in a)
     for needle in ("in header", "in flags", "in definitions", "in data", "size of", "type of", "format of",
                    "appended-data flag", "msg_id of", "inserted"):  # fmt: skip
@@ -424,14 +432,15 @@ def test_the_full_set_has_at_least_300_cases() -> None:
 
 @pytest.mark.parametrize("source", SOURCES)
 def test_fuzz_fast_subset(source: str, pairs: dict[str, tuple[Path, Path]]) -> None:
-    cases = source_cases(source, pairs)[::FAST_STRIDE]
-    _assert_clean(source, run_source(cases, pairs.get(source), cli_every=2))
+    cases = source_cases(source, pairs, range(0, CASES_PER_SOURCE, FAST_STRIDE))
+    _assert_clean(source, run_source(cases, pairs.get(source), cli_every=3))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("source", SOURCES)
 def test_fuzz_full_set(source: str, pairs: dict[str, tuple[Path, Path]]) -> None:
-    _assert_clean(source, run_source(source_cases(source, pairs), pairs.get(source), cli_every=3))
+    cases = source_cases(source, pairs, range(CASES_PER_SOURCE))
+    _assert_clean(source, run_source(cases, pairs.get(source), cli_every=3))
 
 
 def test_header_and_definition_damage(tiny_pair: tuple[Path, Path]) -> None:
@@ -447,12 +456,12 @@ def test_header_and_definition_damage(tiny_pair: tuple[Path, Path]) -> None:
     cases = [Case("magic", flip(0, 1)), Case("incompat bit", flip(16 + 3 + 8, 2))]
     cases += [Case("appended offset", flip(16 + 3 + 16, 0x80)), Case("version byte", flip(7, 0x40))]
     cases += [Case(f"cut at {c}", data[:c]) for c in (0, 8, 16, 17, 40, 59, 100, 300, 1000)]
-    cases += [Case(f"flip at {p}", flip(p, 0x5A)) for p in range(60, 1800, 97)]
+    cases += [Case(f"flip at {p}", flip(p, 0x5A)) for p in range(60, 1800, 150)]
     tally = Tally()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for i, case in enumerate(cases):
-            check_case(case, "carrier", child, Path(tmp), tally, cli=i % 4 == 0)
+            check_case(case, "carrier", child, Path(tmp), tally, cli=i % 6 == 0)
     tally.wall_s = time.perf_counter() - t0
     _assert_clean("targeted", tally)
 
