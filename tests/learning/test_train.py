@@ -149,3 +149,37 @@ def test_pd_tuning_runs_and_gains_round_trip(tmp_path: Path) -> None:
     assert loaded.autonomy.pd.kp_xy_1_s == pytest.approx(r["gains"]["kp_xy_1_s"])
     loaded_json = pd_config_from_file(tmp_path / "pd_tuning.json", SkydockConfig())
     assert loaded_json.autonomy.pd == loaded.autonomy.pd
+
+
+def test_tune_pd_progress_bar_per_trial(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """Forced bars (SKYDOCK_PROGRESS=1) go to stderr, one step per trial; not forced (pytest's stderr is no
+    terminal): nothing."""
+    from skydock.learning.tune_pd import tune_pd
+
+    monkeypatch.setenv("SKYDOCK_PROGRESS", "1")
+    cfg = with_overrides(
+        SkydockConfig(), {"tuning.trials": 3, "tuning.episodes_per_trial": 4, "tuning.world": "terminal"}
+    )
+    tune_pd(cfg, None, progress=True)
+    err = capsys.readouterr().err
+    assert "tune-pd (terminal)" in err and "3/3" in err and "trial" in err
+    monkeypatch.delenv("SKYDOCK_PROGRESS")
+    tune_pd(cfg, None, progress=True)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_training_progress_bars_warm_start_then_ppo(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A warm-start bar (rollout batches, critic, checkpoint 0), then a PPO bar per update, on stderr."""
+    from skydock.learning.bc import warm_start_steps
+    from skydock.learning.train import train
+
+    monkeypatch.setenv("SKYDOCK_PROGRESS", "1")
+    tcfg = tiny_cfg()
+    train(tcfg, None, progress=True)
+    err = capsys.readouterr().err
+    steps = warm_start_steps(tcfg) + 1  # 2 rounds x difficulties, the critic, checkpoint 0
+    assert "warm start (terminal): 100%" in err and f"{steps}/{steps}" in err
+    assert "PPO (terminal)" in err and "2/2" in err
