@@ -378,7 +378,8 @@ def _column(rows: Iterable[Mapping[str, Any]], key: str) -> np.ndarray:
 
 
 def _thousands(v: float, _pos: int) -> str:
-    return f"{v / 1000:.0f}k" if v else "0"
+    """Tick label in thousands: 0, 0.5k, 16k, 1600k (never two equal labels for distinct ticks)."""
+    return f"{v / 1000:g}k" if v else "0"
 
 
 def _make_formatter() -> Any:
@@ -521,7 +522,7 @@ def plot_checkpoint_success(
                 bx.axhline(100 * err[start[0]], color="0.3", ls="--", lw=1.0, label="warm start alone (update 0)")
             bx.legend(fontsize=8, loc="best")
         else:
-            bx.text(0.5, 0.5, "no planar errors recorded", transform=bx.transAxes, ha="center")
+            bx.text(0.5, 0.5, "no data: no checkpoint episode succeeded", transform=bx.transAxes, ha="center")
     else:
         ax.text(0.5, 0.5, "no checkpoint evaluations", transform=ax.transAxes, ha="center")
         bx.text(0.5, 0.5, "no checkpoint evaluations", transform=bx.transAxes, ha="center")
@@ -531,9 +532,12 @@ def plot_checkpoint_success(
         if xlabel == "PPO transitions":
             a.xaxis.set_major_formatter(_make_formatter())
         a.grid(alpha=0.3)
-    ax.set_ylabel("success (%)" + ("   [axis zoomed]" if ok.any() else ""))
+    ax.set_ylabel("success (%)" + ("   [axis zoomed]" if ax.get_ylim()[0] > 0.0 else ""))
     ax.set_title(f"(a) checkpoint success at full difficulty{n_txt}" + ("\n(numbers: failed episodes)" if episodes else ""),
                  fontsize=10)  # fmt: skip
+    if not bx.lines:  # a "no data" panel: no meaningless ticks
+        bx.set_xticks([])
+        bx.set_yticks([])
     bx.set_ylabel("median final planar error, successes (cm)")
     bx.set_title("(b) checkpoint precision on the same episodes", fontsize=10)
     if ok.any():
