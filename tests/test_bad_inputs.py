@@ -130,6 +130,8 @@ def test_set_seed_outside_the_range_is_the_same_kind_of_error(capsys: pytest.Cap
         (["bench", "--seconds", "1e9"], "--seconds: 1e9 is out of range; allowed range (0, 600]"),
         (["bench", "--seconds", "-1"], "--seconds: -1 is out of range"),
         (["bench", "--seconds", "inf"], "--seconds: inf is out of range"),
+        (["render", "--scenario", "near", "--max-seconds", "inf"], "--max-seconds: inf is out of range; allowed range [0, inf)"),
+        (["render", "--scenario", "near", "--max-seconds", "-1"], "--max-seconds: -1 is out of range"),
     ],
 )  # fmt: skip
 def test_counts_outside_the_config_range_are_refused_before_any_work(

@@ -47,7 +47,7 @@ def _fmt(x: float | None) -> str:
 
 
 def _range_text(lo: float | None, hi: float | None, source: str | None) -> str:
-    text = f"[{'-inf' if lo is None else _fmt(lo)}, {_fmt(hi)}]"
+    text = f"{'(-inf' if lo is None else '[' + _fmt(lo)}, {'inf)' if hi is None else _fmt(hi) + ']'}"
     return f"{text} ({source})" if source else text
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_int, input_file, output_dir
+from skydock.commands.argtypes import config_int, float_in, input_file, output_dir
 from skydock.errors import SkydockError
 
 VIDEO_NAME = "mission.mp4"
@@ -158,7 +158,13 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--inset-fraction", default="0.3", metavar="F", help="child-camera inset width / frame width, 0 for none"
     )
-    p.add_argument("--max-seconds", default=None, metavar="S", help="render only the first S seconds of the mission")
+    p.add_argument(
+        "--max-seconds",
+        default=None,
+        metavar="S",
+        type=float_in(0.0, None),
+        help="render only the first S seconds of the mission",
+    )
     p.add_argument("--no-shadows", action="store_true", help="no shadows in the chase view (~2x faster on CPU)")
     p.add_argument("--no-antialias", action="store_true", help="no 4x multisampling (jagged edges, faster on CPU)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
