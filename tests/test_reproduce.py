@@ -36,6 +36,9 @@ def test_reproduce_trains_tunes_evaluates_and_compares(tmp_path: Path, capsys: p
     phases = [line.split("] ", 1)[1].split(":")[0] for line in err.splitlines() if line.startswith("reproduce [")]
     assert phases == ["training", "PD tuning", "compensated estimator", "evaluation"], err
     assert "reproduce [4/4] evaluation: 20 held-out episodes per controller in terminal" in err
+    # inside training, the warm start and PPO are named too, in this order, after the training phase
+    i_train, i_ws, i_ppo = (err.index(t) for t in ("reproduce [1/4] training", "train: warm start", "train: PPO"))
+    assert i_train < i_ws < i_ppo < err.index("reproduce [2/4] PD tuning")
     assert "\r" not in err and "%|" not in err  # no progress bar in a log
     for f in ("metrics.json", "report.md", "episodes.csv", "reproduce.json", "training_reward.png"):
         assert (out / f).is_file(), f

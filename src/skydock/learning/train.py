@@ -38,7 +38,7 @@ from skydock.learning.curriculum import difficulty_at, full_difficulty_update
 from skydock.learning.export import export_actor
 from skydock.learning.normalization import FixedNormalizer, observation_statistics
 from skydock.learning.rollouts import run_episodes
-from skydock.progress import progress_bar
+from skydock.progress import phase, plural, progress_bar
 from skydock.rng import SEED_SPACE_CHECKPOINT, SEED_SPACE_TRAIN
 from skydock.runio import write_json_atomic, write_text_atomic
 from skydock.sim.outcomes import Outcome
@@ -306,7 +306,13 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
         device="cpu",
         verbose=0,
     )
-    # progress: the warm start (rollout batches, critic fit, checkpoint 0), then one bar over the PPO updates
+    # progress: the warm start (rollout batches, critic fit, checkpoint 0), then one bar over the PPO updates;
+    # each stage also named on one line (shown in logs, where bars are not)
+    phase(
+        f"train: warm start in {tc.world} ({cfg.training.bc.rounds} DAgger rounds, {cfg.training.bc.updates} "
+        "behaviour-cloning updates, critic fit, checkpoint 0)",
+        progress,
+    )
     with progress_bar(
         total=warm_start_steps(cfg) + 1, desc=f"warm start ({tc.world})", unit="step", enabled=progress
     ) as ws_bar:
@@ -319,6 +325,11 @@ def train(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = True
         ws_bar.set_postfix_str("checkpoint 0", refresh=False)
         trainer.record(0, None, export_actor(model.policy))
         ws_bar.update(1)
+    phase(
+        f"train: PPO in {tc.world} ({plural(ppo.updates, 'update')} x {ppo.n_envs * ppo.n_steps} transitions, "
+        f"checkpoints every {plural(tc.checkpoint_every, 'update')})",
+        progress,
+    )
     trainer.bar = progress_bar(total=ppo.updates, desc=f"PPO ({tc.world})", unit="update", enabled=progress)
     if ppo.updates > 0:
         cb = _UpdateLogger(trainer)
