@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from skydock.config import SkydockConfig, parse_overrides, with_overrides
-from skydock.config_base import get_value, iter_params
+from skydock.config_base import derived_from, get_value, iter_params
 from skydock.controllers.base import Controller
 from skydock.controllers.registry import make_controller
 from skydock.errors import SkydockError
@@ -182,8 +182,8 @@ class SweepParam:
 
 
 def config_keys(cfg: SkydockConfig) -> list[str]:
-    """Every leaf key of the config tree (dotted)."""
-    return [k for k, _, _ in iter_params(cfg)]
+    """Every key of the config tree (dotted; derived leaves such as ``rigid.carrier.mass_kg`` are not keys)."""
+    return [k for k, f, _ in iter_params(cfg) if derived_from(f) is None]
 
 
 def point_config(cfg: SkydockConfig, param: SweepParam, value: Any) -> SkydockConfig:
