@@ -11,7 +11,6 @@ from skydock.controllers import PDController, TeacherController
 from skydock.evaluation.campaign import (
     CRN_FIELDS,
     TRACE_FIELDS,
-    batch_seed,
     batch_sizes,
     check_common_episodes,
     evaluate_controllers,
@@ -68,22 +67,28 @@ def test_reproducible(tables: dict) -> None:
 
 
 def test_episodes_are_those_of_the_simulator() -> None:
-    """Batch b is exactly the episodes of a simulator reset with batch_seed(seed, b)."""
+    """Episode e is exactly the episode a simulator starts with reset(seed=seed, episodes=[..., e, ...]).
+
+    Here episodes 4..11 of the campaign, simulated alone in a batch of 8, in reverse row order.
+    """
     teacher = TeacherController(CFG.autonomy)
     t = evaluate_controllers([teacher], CFG, episodes=12, seed=5, batch=12)["teacher"]
-    sim = TerminalRecoverySim(12, CFG, seed_space=SEED_SPACE_EVAL, auto_reset=False)
-    obs = sim.reset(seed=batch_seed(5, 0))
-    out = np.zeros(12, dtype=np.int64)
-    radius = np.zeros(12)
+    sim = TerminalRecoverySim(8, CFG, seed_space=SEED_SPACE_EVAL, auto_reset=False)
+    obs = sim.reset(seed=5, episodes=np.arange(11, 3, -1))
+    out = np.zeros(8, dtype=np.int64)
+    radius = np.zeros(8)
+    length = np.zeros(8)
     for _ in range(sim.max_steps):
         res = sim.step(teacher.act(obs))
         obs = res.obs
         if res.done_rows.size:
             out[res.done_rows] = res.episodes["outcome"]
             radius[res.done_rows] = res.episodes["initial_radius_m"]
+            length[res.done_rows] = res.episodes["length_s"]
     sim.close()
-    np.testing.assert_array_equal(t["initial_radius_m"], radius)
-    np.testing.assert_array_equal(t["outcome"], out)
+    np.testing.assert_array_equal(t["initial_radius_m"][4:], radius[::-1])
+    np.testing.assert_array_equal(t["outcome"][4:], out[::-1])
+    np.testing.assert_array_equal(t["length_s"][4:], length[::-1])
 
 
 def test_seed_and_space_change_the_episodes() -> None:
@@ -113,8 +118,6 @@ def test_argument_checks() -> None:
     assert batch_sizes(4, 10) == [4]
     with pytest.raises(ValueError):
         batch_sizes(0, 10)
-    assert batch_seed(3, 0) != batch_seed(3, 1) != batch_seed(4, 1)
-    assert 0 <= batch_seed(2**40, 7) < 2**63
     pd = PDController(CFG.autonomy)
     with pytest.raises(ValueError, match="two controllers"):
         evaluate_controllers([pd, pd], CFG, episodes=2)

@@ -42,7 +42,7 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
     m = json.loads((out / "metrics.json").read_text())
     assert list(m["controllers"]) == ["ppo", "pd", "teacher"]
     assert (m["episodes"], m["seed"], m["seed_space"], m["seed_space_name"]) == (12, 3, 2, "eval")
-    assert m["batch_sizes"] == [8, 4] and len(m["batch_seeds"]) == 2
+    assert m["batch_sizes"] == [8, 4]
     assert m["difficulty"] == 1.0 and m["time_limit_s"] == 8.0
     assert m["policy"]["path"] == str(policy) and len(m["policy"]["sha256"]) == 64
     assert m["world"] == "terminal"

@@ -213,7 +213,7 @@ def test_common_episodes_across_controllers_at_a_point(tiny: Any) -> None:
         for t in tables.values():
             assert np.array_equal(t["initial_radius_m"], ref["initial_radius_m"])
             assert np.array_equal(t["initial_height_m"], ref["initial_height_m"])
-            assert t.meta["batch_seeds"] == ref.meta["batch_seeds"] == metrics["batch_seeds"]
+            assert t.meta["batch_sizes"] == ref.meta["batch_sizes"] == metrics["batch_sizes"]
         assert len({c["episode_digest"] for c in r["controllers"].values()}) == 1
         # the same controller under two names: the same episodes give the same outcomes
         assert np.array_equal(tables["teacher"]["outcome"], tables["teacher_again"]["outcome"])
@@ -223,7 +223,7 @@ def test_metrics_schema(tiny: Any) -> None:
     m, _, _ = tiny
     assert m["schema"] == SCHEMA == "skydock-sweep/1"
     assert (m["world"], m["episodes"], m["seed"], m["seed_space_name"], m["batch"]) == ("terminal", 7, 5, "eval", 4)
-    assert m["batch_sizes"] == [4, 3] and len(m["batch_seeds"]) == 2
+    assert m["batch_sizes"] == [4, 3]
     assert m["controllers"] == ["pd", "teacher", "teacher_again"]
     assert m["controller_kinds"]["teacher_again"] == "teacher"
     assert [g["param"] for g in m["grid"]] == ["autonomy.pd.kp_xy_1_s", "gate"]
@@ -232,11 +232,12 @@ def test_metrics_schema(tiny: Any) -> None:
     assert g0["config_values"] == {"autonomy.pd.kp_xy_1_s": 1.7}
     assert m["grid"][1]["keys"] == ["terminal.gate_enabled", "rigid_world.gate_enabled"]
     assert m["n_points"] == len(m["points"]) == 3 and m["total_episodes"] == 3 * 3 * 7
-    assert m["sweep_wall_s"] > 0 and m["episodes_per_s"] > 0
+    t = m["timing"]  # wall-clock times apart from the results (timing.json)
+    assert t["sweep_wall_s"] > 0 and t["episodes_per_s"] > 0 and len(t["points_wall_s"]) == 3
     assert m["unsafe_contact_source"] in (UNSAFE_FROM_COLUMN, UNSAFE_FROM_CRASH)
     labels = {o.label for o in Outcome}
     for r in m["points"]:
-        assert set(r) >= {"param", "value", "label", "overrides", "max_steps", "wall_s", "controllers"}
+        assert set(r) >= {"param", "value", "label", "overrides", "max_steps", "controllers"}
         assert r["max_steps"] == 40  # 2 s at 50 ms
         for c in r["controllers"].values():
             assert c["episodes"] == 7 and set(c["outcomes"]) == labels and sum(c["outcomes"].values()) == 7

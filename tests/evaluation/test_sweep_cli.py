@@ -37,7 +37,9 @@ def test_sweep_writes_every_file(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert (m["episodes"], m["seed"], m["world"], m["n_points"]) == (5, 2, "terminal", 3)
     assert [(g["param"], g["labels"]) for g in m["grid"]] == [("dropout", ["0", "0.45"]), ("blend", ["true"])]
     assert m["files"]["figures"] == {"dropout": "sweep_dropout.png", "blend": "sweep_blend.png"}
-    assert m["wall_s"] >= m["sweep_wall_s"] > 0
+    assert "wall_s" not in m and "timing" not in m  # metrics.json depends on the campaign only
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["wall_s"] >= timing["sweep_wall_s"] > 0
     rows = list(csv.DictReader((out / "sweep.csv").open()))
     assert len(rows) == 3 * 2 and {r["controller"] for r in rows} == {"teacher", "pd"}
     assert load_config(out / "config.toml").episode.time_limit_s == 3.0

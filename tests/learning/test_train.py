@@ -120,8 +120,8 @@ def test_warm_start_imitates_the_teacher() -> None:
     from skydock.sim.terminal import TerminalRecoverySim
 
     cfg = with_overrides(
-        SkydockConfig(), {"training.bc.updates": 200, "training.bc.envs_per_round": 64, "training.world": "terminal"}
-    )
+        SkydockConfig(), {"training.bc.updates": 400, "training.bc.envs_per_round": 64, "training.world": "terminal"}
+    )  # 400 updates: the error falls to 8-10 % of the untrained one (seeds 0-2), well below the bound
     venv = SB3TerminalVecEnv(TerminalRecoverySim(4, cfg))
     model = PPO("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs={"activation_fn": torch.nn.Tanh})
     teacher = TeacherController(cfg.autonomy)

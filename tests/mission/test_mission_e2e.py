@@ -114,7 +114,12 @@ def test_a_scripted_link_outage_holds_and_the_mission_still_completes() -> None:
 
 def test_a_blind_marker_ends_in_a_safe_hold_without_descent() -> None:
     # no marker detection at all: the freshness condition never holds, the gate never opens
-    cfg = _cfg("sensors.marker.dropout_prob=1.0", "mission.terminal_timeout_s=4", "mission.max_retries=1")
+    cfg = _cfg(
+        "sensors.marker.dropout_prob=1.0",
+        "sensors.marker.dropout_prob_spread=0",  # every episode at 100 % (not 90-100 %)
+        "mission.terminal_timeout_s=4",
+        "mission.max_retries=1",
+    )
     (tr,) = simulate_missions(cfg, "near", 1, seed=3, controller=make_controller("ppo", cfg))
     assert tr.child.phase[-1] == Phase.SAFE_HOLD
     assert Phase.DESCENT not in set(tr.carrier.phase.tolist())

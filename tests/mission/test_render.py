@@ -269,8 +269,8 @@ def test_cli_scenario_simulates_saves_the_trace_and_renders(
 ) -> None:
     calls = []
 
-    def record_mission(cfg: SkydockConfig, scenario: str, seed: int) -> MissionTrace:
-        calls.append((scenario, seed))
+    def record_mission(cfg: SkydockConfig, scenario: str, seed: int, trial: int = 0) -> MissionTrace:
+        calls.append((scenario, seed, trial))
         return small_trace(1.0)
 
     fake = types.ModuleType("skydock.mission.campaign")
@@ -278,11 +278,11 @@ def test_cli_scenario_simulates_saves_the_trace_and_renders(
     monkeypatch.setitem(sys.modules, "skydock.mission.campaign", fake)
     out = tmp_path / "run"
     rc, _, err = run(
-        capsys, "render", "--scenario", "near", "--seed", "7", "--out", str(out), "--width", "64", "--height", "48",
-        "--fps", "4", "--quiet",
+        capsys, "render", "--scenario", "near", "--seed", "7", "--trial", "3", "--out", str(out), "--width", "64",
+        "--height", "48", "--fps", "4", "--quiet",
     )  # fmt: skip
     assert rc == 0, err
-    assert calls == [("near", 7)]
+    assert calls == [("near", 7, 3)]
     saved = MissionTrace.load(out / "trace.npz")
     assert saved.qpos is not None and saved.qpos.shape == (21, 14)
     report = json.loads((out / "render.json").read_text())

@@ -10,14 +10,15 @@ import pytest
 from skydock.config import SkydockConfig, with_overrides
 from skydock.rng import SEED_SPACE_TRAIN
 from skydock.sim.recovery_loop import episode_streams, sample_scenarios
-from skydock.sim.terminal import COMPONENTS
 
 Z = 5.0
 N = 40_000
 
 
 def draw(cfg: SkydockConfig, difficulty: float = 1.0, seed: int = 3):  # type: ignore[no-untyped-def]
-    return sample_scenarios(episode_streams(seed, SEED_SPACE_TRAIN, COMPONENTS), N, cfg, difficulty)
+    streams = episode_streams(N, seed, SEED_SPACE_TRAIN, [], np.float32)
+    streams.start(np.arange(N), np.arange(N))  # N episodes, each from its own streams
+    return sample_scenarios(streams, N, cfg, difficulty)
 
 
 def uniform_ok(x: np.ndarray, lo: float, hi: float) -> None:

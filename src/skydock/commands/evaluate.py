@@ -54,7 +54,8 @@ from skydock.evaluation.report import (
     write_report,
 )
 from skydock.rng import SEED_SPACE_EVAL, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
-from skydock.runio import prepare_run_dir, write_json_atomic, write_text_atomic
+from skydock.runio import write_json_atomic, write_text_atomic
+from skydock.runstate import CampaignState, controller_identity
 from skydock.sim.outcomes import Outcome
 from skydock.sim.terminal import EPISODE_FIELDS
 from skydock.sim.worlds import WORLDS
@@ -97,26 +98,25 @@ def _fmt(v: float) -> str:
 
 
 def episodes_csv(tables: Mapping[str, EpisodeTable], labels: Mapping[str, FailureLabels]) -> str:
-    """One row per controller x episode: indices, outcome, failure class and signature, every field."""
+    """One row per controller x episode: index, outcome, failure class and signature, every field.
+
+    Nothing in it depends on how the episodes were batched (an episode is defined by its index).
+    """
     fields = [k for k in EPISODE_FIELDS if k != "outcome"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(
-        ["controller", "episode", "batch", "row", "outcome", "success", "failure_class", "failure_signature", *fields]
-    )
+    w.writerow(["controller", "episode", "outcome", "success", "failure_class", "failure_signature", *fields])
     for name, t in tables.items():
         lab = labels[name]
         outcome = t.outcome
         cols = [np.asarray(t[k], dtype=float) for k in fields]
-        ep, bt, rw = t["episode"], t["batch"], t["row"]
+        ep = t["episode"]
         for i in range(t.n):
             o = int(outcome[i])
             w.writerow(
                 [
                     name,
                     int(ep[i]),
-                    int(bt[i]),
-                    int(rw[i]),
                     _OUTCOME_LABELS[o],
                     int(o == Outcome.SUCCESS),
                     lab.failure_class[i],
@@ -146,7 +146,6 @@ def build_metrics(
         m["failure_signatures"] = lab.signature_counts()
         m["failure_signature_details"] = signature_details(lab, t.outcome)
         m["signature_rates"] = signature_rates(lab, t.outcome)
-        m["wall_s"] = t.meta.get("wall_s")
         controllers[name] = m
     metrics: dict[str, Any] = {
         "schema": METRICS_SCHEMA,
@@ -158,7 +157,6 @@ def build_metrics(
         "difficulty": meta["difficulty"],
         "batch": meta["batch"],
         "batch_sizes": meta["batch_sizes"],
-        "batch_seeds": meta["batch_seeds"],
         "max_steps": meta["max_steps"],
         "control_dt_s": cfg.timing.control_dt_s,
         "time_limit_s": cfg.episode.time_limit_s,
@@ -189,12 +187,18 @@ def run_evaluation(
     pd_gains_source: str | None = None,
     progress: bool = False,
     tables_out: dict[str, EpisodeTable] | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Evaluate in the held-out seed space and write the run folder; returns the metrics dict.
 
     ``policy_paths``: the file of each learned controller by name (recorded with its digest);
     ``policy_path`` is the ``ppo`` one. ``pd_gains_source`` says where the PD's gains came from.
-    ``tables_out``: filled with each controller's episode table.
+    ``tables_out``: filled with each controller's episode table. ``resume``: continue a killed
+    run of the same campaign from its completed shards (:mod:`skydock.runstate`).
+
+    ``metrics.json`` and ``episodes.csv`` depend only on the campaign (byte for byte, resumed
+    or not, whatever ``batch``); wall-clock times go to ``timing.json``. The returned dict
+    carries ``wall_s`` besides.
     """
     if world not in WORLDS:
         raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
@@ -204,7 +208,20 @@ def run_evaluation(
         raise SkydockError(f"--batch must be at least 1, got {batch}")
     if not 0.0 <= difficulty <= 1.0:
         raise SkydockError(f"--difficulty must be in [0, 1], got {difficulty}")
-    out = prepare_run_dir(out_dir, force=force)
+    ctrl_list = list(controllers.values()) if isinstance(controllers, Mapping) else list(controllers)
+    identity = {
+        "config": to_toml(cfg),
+        "controllers": [controller_identity(c) for c in ctrl_list],
+        "episodes": int(episodes),
+        "seed": int(seed),
+        "seed_space": SEED_SPACE_EVAL,
+        "difficulty": float(difficulty),
+        "batch": int(batch),
+        "trace_episodes": int(trace_episodes),
+        "world": world,
+    }
+    state = CampaignState(out_dir, "evaluate", identity, resume=resume, force=force, outputs=EVALUATE_OUTPUTS)
+    out = state.out
     t0 = time.perf_counter()
     write_text_atomic(out / "config.toml", to_toml(cfg))
     tables = evaluate_controllers(
@@ -218,6 +235,7 @@ def run_evaluation(
         trace_episodes=trace_episodes,
         world=world,
         progress=progress,
+        state=state,
     )
     if tables_out is not None:
         tables_out.update(tables)
@@ -240,10 +258,29 @@ def run_evaluation(
         plot_failure_classes(metrics, out / FIG_FAILURES)
         g = cfg.autonomy.gate
         plot_traces(tables, out / FIG_TRACES, tau_max_s=g.tau_max_s, r_gate_m=g.r_gate_m)
-    metrics["wall_s"] = time.perf_counter() - t0
-    write_report(out, metrics, PAPER_TARGETS, extra_sections)
+    wall = time.perf_counter() - t0
+    timing = {
+        "wall_s": wall,
+        "controllers_wall_s": {n: t.meta.get("wall_s") for n, t in tables.items()},
+        "resumed_units": state.resumed,
+    }
+    write_report(out, {**metrics, "wall_s": wall}, PAPER_TARGETS, extra_sections)
+    write_json_atomic(out / "timing.json", timing)
     write_json_atomic(out / "metrics.json", metrics)  # last: its presence marks a complete run
-    return metrics
+    state.finish()
+    return {**metrics, "wall_s": wall}
+
+
+EVALUATE_OUTPUTS = (
+    "config.toml",
+    "metrics.json",
+    "timing.json",
+    "episodes.csv",
+    "report.md",
+    FIG_HELDOUT,
+    FIG_FAILURES,
+    FIG_TRACES,
+)
 
 
 def resolve_pd_gains(
@@ -318,6 +355,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         policy_paths=policy_paths,
         pd_gains_source=pd_source,
         progress=not args.quiet,
+        resume=args.resume,
     )
     for name, m in metrics["controllers"].items():
         lo, hi = m["success_ci95"]
@@ -394,7 +432,8 @@ def register(sub: Any) -> None:
         "--batch",
         type=config_int_from("evaluation.episodes", 1),
         default=DEFAULT_BATCH,
-        help="episodes simulated at once (default %(default)s)",
+        help="episodes simulated at once, a memory/speed trade-off only: results do not depend on it "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--traces",
@@ -410,6 +449,13 @@ def register(sub: Any) -> None:
         "(default: evaluation.world, rigid)",
     )
     p.add_argument("--out", required=True, metavar="DIR", type=output_dir, help="run folder")
-    p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
+    p.add_argument(
+        "--force", action="store_true", help="replace the results (complete or partial) in an existing run folder"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a killed run of the same campaign in --out from its completed shards",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_evaluate)

@@ -3,7 +3,7 @@
 Two sources::
 
     skydock render --trace FILE.npz --out DIR      # a saved MissionTrace
-    skydock render --scenario near --seed 0 --out DIR   # simulate one mission first
+    skydock render --scenario near --seed 0 --trial 3 --out DIR   # simulate trial 3 of campaign 0 first
 
 Writes into the run folder ``DIR``: ``mission.mp4`` (H.264), ``render.json`` (frames,
 size, timing, source; written last, it marks a complete run), ``config.toml`` (the
@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from skydock.cli import add_config_arguments
-from skydock.commands.argtypes import config_int, float_in, input_file, output_dir
+from skydock.commands.argtypes import config_int, config_int_from, float_in, input_file, output_dir
 from skydock.errors import SkydockError
 
 VIDEO_NAME = "mission.mp4"
@@ -52,12 +52,13 @@ def _number(text: str | None, option: str, kind: Callable[[str], _T]) -> _T | No
         raise SkydockError(f"{option} {text!r}: must be {what}") from None
 
 
-def _simulate(cfg: Any, scenario: str, seed: int) -> Any:
+def _simulate(cfg: Any, scenario: str, seed: int, trial: int = 0) -> Any:
+    """Trial ``trial`` of mission campaign ``seed`` (the same mission as in ``skydock mission --seed S``)."""
     try:
         from skydock.mission.campaign import record_mission
     except ImportError as exc:
         raise SkydockError(f"cannot simulate a mission: skydock.mission.campaign is not available ({exc})") from None
-    return record_mission(cfg, scenario, seed)
+    return record_mission(cfg, scenario, seed, trial=trial)
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -97,11 +98,12 @@ def _render(args: argparse.Namespace) -> int:
     source: dict[str, Any]
     t0 = time.perf_counter()
     if args.scenario is not None:
-        trace = _simulate(cfg, args.scenario, seed)
+        trace = _simulate(cfg, args.scenario, seed, args.trial)
         trace.save(out / TRACE_NAME)
         source = {
             "scenario": args.scenario,
             "seed": seed,
+            "trial": args.trial,
             "trace": TRACE_NAME,
             "simulate_wall_s": time.perf_counter() - t0,
         }
@@ -147,7 +149,15 @@ def register(sub: Any) -> None:
         type=config_int("evaluation.seed"),
         default=0,
         metavar="N",
-        help="mission seed with --scenario (default 0)",
+        help="mission campaign seed with --scenario (default 0), as skydock mission --seed",
+    )
+    p.add_argument(
+        "--trial",
+        type=config_int_from("mission.trials", 0),
+        default=0,
+        metavar="K",
+        help="with --scenario: simulate trial K of that campaign, exactly the mission skydock mission logs as "
+        "trialK (default 0)",
     )
     p.add_argument(
         "--out", required=True, metavar="DIR", type=output_dir, help="run folder for mission.mp4 and render.json"

@@ -33,6 +33,7 @@ from skydock.evaluation.sweep import (
     sweep_report,
 )
 from skydock.runio import prepare_run_dir, write_json_atomic, write_text_atomic
+from skydock.runstate import CampaignState, controller_identity
 from skydock.sim.worlds import WORLDS
 
 
@@ -57,24 +58,41 @@ def run_sweep_to_dir(
     force: bool = False,
     progress: bool = False,
     pd_gains_source: str | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Run the sweep and write the run folder; returns the metrics dict (with ``wall_s``, seconds).
 
     ``pd_gains_source`` says where the PD's gains came from (recorded in ``metrics.json``).
+    ``resume``: continue a killed run of the same sweep from its completed points. ``metrics.json``,
+    ``sweep.csv`` and ``report.md`` depend only on the campaign; wall-clock times go to ``timing.json``.
     """
     if world not in WORLDS:
         raise SkydockError(f"unknown world {world!r}; choose from {', '.join(WORLDS)}")
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
     kinds = dict(controllers) if isinstance(controllers, Mapping) else {n: n for n in controllers}
-    for kind in dict.fromkeys(kinds.values()):
-        make_controller(kind, cfg)  # a missing or bad policy file fails here, before anything is written
-    out = prepare_run_dir(out_dir, force=force)
+    # a missing or bad policy file fails here, before anything is written
+    made = {kind: make_controller(kind, cfg) for kind in dict.fromkeys(kinds.values())}
+    identity = {
+        "config": to_toml(cfg),
+        "grid": [
+            {"param": p.name, "keys": list(p.keys), "values": list(p.values), "fixed": dict(p.fixed)} for p in grid
+        ],
+        "controllers": kinds,
+        "policies": {k: controller_identity(c) for k, c in made.items()},
+        "episodes": int(episodes),
+        "seed": int(seed),
+        "world": world,
+        "batch": int(batch),
+    }
+    state = CampaignState(out_dir, "sweep", identity, resume=resume, force=force, outputs=SWEEP_OUTPUTS)
+    out = state.out
     t0 = time.perf_counter()
     write_text_atomic(out / "config.toml", to_toml(cfg))
     metrics = run_sweep(
-        cfg, grid, controllers, episodes=episodes, seed=seed, world=world, batch=batch, progress=progress
+        cfg, grid, controllers, episodes=episodes, seed=seed, world=world, batch=batch, progress=progress, state=state
     )
+    timing = metrics.pop("timing")
     write_text_atomic(out / "sweep.csv", sweep_csv(metrics))
     figures: dict[str, str] = {}
     for spec in metrics["grid"]:
@@ -90,17 +108,23 @@ def run_sweep_to_dir(
         "report": "report.md",
         "figures": figures,
     }
-    metrics["wall_s"] = time.perf_counter() - t0
     write_text_atomic(out / "report.md", sweep_report(metrics, figures))
+    timing["wall_s"] = time.perf_counter() - t0
+    write_json_atomic(out / "timing.json", timing)
     write_json_atomic(out / "metrics.json", metrics)  # last: its presence marks a complete run
-    return metrics
+    state.finish()
+    return {**metrics, "wall_s": timing["wall_s"], "timing": timing}
+
+
+# what a sweep writes into its run folder (removed by --force before a new campaign)
+SWEEP_OUTPUTS = ("config.toml", "metrics.json", "timing.json", "sweep.csv", "report.md", "sweep_*.png")
 
 
 def _sweep(args: argparse.Namespace) -> int:
     names = parse_controllers(args.controllers)
     if args.episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {args.episodes}")
-    if (Path(args.out) / "metrics.json").exists() and not args.force:
+    if (Path(args.out) / "metrics.json").exists() and not args.force and not args.resume:
         prepare_run_dir(args.out, force=False)  # its one-line error, before the config builds (seconds)
     from skydock.commands.evaluate import resolve_pd_gains
 
@@ -121,6 +145,7 @@ def _sweep(args: argparse.Namespace) -> int:
         force=args.force,
         progress=not args.quiet,
         pd_gains_source=pd_source,
+        resume=args.resume,
     )
     if pd_source is not None:
         print(f"pd gains: {pd_source}", file=sys.stderr)
@@ -178,6 +203,13 @@ def register(sub: Any) -> None:
         help="campaign seed in the held-out seed space, the same at every point (default: evaluation.seed)",
     )
     p.add_argument("--out", required=True, metavar="DIR", type=output_dir, help="run folder")
-    p.add_argument("--force", action="store_true", help="overwrite the results in an existing run folder")
+    p.add_argument(
+        "--force", action="store_true", help="replace the results (complete or partial) in an existing run folder"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a killed run of the same sweep in --out from its completed points",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary on stderr")
     p.set_defaults(func=_sweep)

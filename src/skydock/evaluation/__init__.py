@@ -19,7 +19,6 @@ from typing import Any
 _EXPORTS = {
     "EpisodeTable": "campaign",
     "evaluate_controllers": "campaign",
-    "batch_seed": "campaign",
     "FailureClassConfig": "failure_classes",
     "FailureLabels": "failure_classes",
     "label_failures": "failure_classes",

@@ -1,18 +1,16 @@
 """Held-out evaluation campaigns: every controller on exactly the same episodes.
 
 :func:`evaluate_controllers` runs each controller on ``episodes`` terminal-recovery
-episodes in the held-out seed space (:data:`~skydock.rng.SEED_SPACE_EVAL`). The
-episodes are split into batches of at most ``batch`` rows; batch ``b`` is one
-:class:`~skydock.sim.terminal.TerminalRecoverySim` of that many rows, seeded with
-:func:`batch_seed` ``(seed, b)``, every row reset together at t = 0 and no auto-reset,
-stepped until every row has ended (at most ``max_steps``): the episodes of batch ``b``
-are those that ``sim.reset(seed=batch_seed(seed, b))`` starts. Because all random streams
-come from ``(batch seed, seed space)`` and are drawn whatever the controller does, the
-controllers see the same initial conditions, disturbances and sensor noise (common
-random numbers); this is checked after the run.
-
-The set of episodes is defined by ``(seed, seed_space, difficulty, episodes, batch)``
-and the config; all of them are recorded in the table's ``meta``.
+episodes in the held-out seed space (:data:`~skydock.rng.SEED_SPACE_EVAL`). Episode ``e``
+is defined by ``(seed, seed_space, e)`` alone (and the config and difficulty): all its
+random numbers come from streams keyed by its index (:class:`~skydock.rng.EpisodeStreams`),
+so its result does not depend on the batch it runs in, its row, or the number of episodes.
+The episodes are split into batches of at most ``batch`` rows only to bound memory: batch
+``b`` is one world of that many rows running episodes ``b * batch ...``, every row reset
+together at t = 0 and no auto-reset, stepped until every row has ended (at most
+``max_steps``). Because every stream is drawn whatever the controller does, the controllers
+see the same initial conditions, disturbances and sensor noise (common random numbers);
+this is checked after the run.
 
 Every episode is kept (none is dropped); per-episode arrays hold every field of
 :data:`~skydock.sim.terminal.EPISODE_FIELDS` plus ``episode``, ``batch`` and ``row``.
@@ -20,9 +18,10 @@ Optionally, short per-step traces of the first ``trace_episodes`` episodes are r
 for figures (true planar error, height gap, s_V, tau_V, gate authorisation).
 
 Controllers are called on whole batches, and, once most rows have ended, on the running
-rows only: a controller must act on each row independently (as every
-:class:`~skydock.controllers.base.Controller` does). Results are bit-for-bit
-reproducible for the same arguments.
+rows only: a controller must act on each row independently and give each row the same
+result whatever the batch (as every :class:`~skydock.controllers.base.Controller` does).
+With a :class:`~skydock.runstate.CampaignState`, each (controller, batch) is a shard: a
+resumed run loads the completed ones. Results are bit-for-bit reproducible.
 """
 
 from __future__ import annotations
@@ -40,6 +39,7 @@ from skydock.config import SkydockConfig
 from skydock.controllers.base import Controller
 from skydock.evaluation.metrics import unsafe_contact_flags
 from skydock.rng import SEED_SPACE_EVAL
+from skydock.runstate import CampaignState
 from skydock.sim.outcomes import Outcome
 from skydock.sim.terminal import EPISODE_FIELDS, TerminalRecoverySim
 from skydock.sim.worlds import make_world
@@ -88,13 +88,6 @@ class EpisodeTable(Mapping[str, np.ndarray]):
         return self.outcome == int(Outcome.SUCCESS)
 
 
-def batch_seed(seed: int, batch: int) -> int:
-    """Simulator seed of batch ``batch`` of a campaign with seed ``seed`` (63-bit)."""
-    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(batch),))
-    lo, hi = ss.generate_state(2, dtype=np.uint32)
-    return int((int(hi) << 32 | int(lo)) >> 1)
-
-
 def batch_sizes(episodes: int, batch: int) -> list[int]:
     """Rows per batch: full batches of ``batch`` rows, the remainder last."""
     if episodes < 1:
@@ -120,13 +113,18 @@ def _as_mapping(controllers: Sequence[Controller] | Mapping[str, Controller]) ->
 
 
 def _run_batch(
-    sim: TerminalRecoverySim, seed: int, controller: Controller, n_trace: int, bar: Any = None
+    sim: TerminalRecoverySim,
+    seed: int,
+    first: int,
+    controller: Controller,
+    n_trace: int,
+    bar: Any = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """One episode per row (``sim.reset(seed=seed)``); the per-episode arrays and the first rows' traces."""
+    """Episodes ``first ... first + N - 1`` of campaign ``seed``, one per row; the per-episode arrays and traces."""
     n = sim.n
     cols = {k: np.full(n, np.nan) for k in EPISODE_FIELDS}
     ended = np.zeros(n, dtype=bool)
-    obs = sim.reset(seed=seed)
+    obs = sim.reset(seed=seed, episodes=first + np.arange(n))
     T = sim.max_steps + 1
     tr = {k: np.full((n_trace, T), np.nan) for k in TRACE_FIELDS}
     rows = np.arange(n_trace)
@@ -183,44 +181,61 @@ def evaluate_controllers(
     trace_episodes: int = 0,
     world: str = "terminal",
     progress: bool = False,
+    state: CampaignState | None = None,
 ) -> dict[str, EpisodeTable]:
     """Run every controller on the same ``episodes`` episodes; one table per controller name.
 
     ``progress``: a progress bar (stderr) over the control steps of every controller and batch.
+    ``state``: the run folder's campaign state; each (controller, batch) is saved as a shard
+    when done, and shards already done are loaded instead of run. ``meta["wall_s"]`` is the
+    time spent running (not loading) that controller's batches.
     """
     cfg = cfg if cfg is not None else SkydockConfig()
     ctrl = _as_mapping(controllers)
     sizes = batch_sizes(int(episodes), int(batch))
-    seeds = [batch_seed(seed, b) for b in range(len(sizes))]
+    firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int).tolist()
     n_trace = max(0, min(int(trace_episodes), sizes[0]))
+    max_steps = math.ceil(cfg.episode.time_limit_s / cfg.timing.control_dt_s - 1e-9)
     sims: dict[int, TerminalRecoverySim] = {}
     tables: dict[str, EpisodeTable] = {}
+    todo = {name: [b for b in range(len(sizes)) if state is None or not state.is_done(_unit(name, b))] for name in ctrl}
     bar = None
     if progress:
         from skydock.progress import bars_enabled, plural, progress_bar
 
         if bars_enabled(progress):  # stderr a terminal (or SKYDOCK_PROGRESS=1); see skydock.progress
-            max_steps = math.ceil(cfg.episode.time_limit_s / cfg.timing.control_dt_s - 1e-9)
             bar = progress_bar(
-                total=len(ctrl) * len(sizes) * max_steps,
+                total=sum(len(v) for v in todo.values()) * max_steps,
                 desc=f"evaluate ({world}, {plural(int(episodes), 'episode')} x {len(ctrl)})",
                 unit="step",
                 leave=True,
             )
     try:
         for name, controller in ctrl.items():
-            t0 = time.perf_counter()
+            wall = 0.0
             parts: list[dict[str, np.ndarray]] = []
             traces: dict[str, np.ndarray] = {}
-            for b, (rows, s) in enumerate(zip(sizes, seeds)):
-                sim = sims.get(rows)
-                if sim is None:
-                    sim = sims[rows] = make_world(world, rows, cfg, s, seed_space, difficulty, auto_reset=False)
-                if bar is not None:
-                    bar.set_postfix_str(name)
-                cols, tr = _run_batch(sim, s, controller, n_trace if b == 0 else 0, bar)
-                cols["batch"] = np.full(rows, b, dtype=np.int64)
-                cols["row"] = np.arange(rows, dtype=np.int64)
+            for b, (rows, first) in enumerate(zip(sizes, firsts)):
+                unit = _unit(name, b)
+                if state is not None and state.is_done(unit):
+                    z = state.load_npz(unit)
+                    cols = {k[2:]: v for k, v in z.items() if k.startswith("c:")}
+                    tr = {k[2:]: v for k, v in z.items() if k.startswith("t:")}
+                else:
+                    t0 = time.perf_counter()
+                    sim = sims.get(rows)
+                    if sim is None:
+                        sim = sims[rows] = make_world(world, rows, cfg, seed, seed_space, difficulty, auto_reset=False)
+                    if bar is not None:
+                        bar.set_postfix_str(name)
+                    cols, tr = _run_batch(sim, seed, first, controller, n_trace if b == 0 else 0, bar)
+                    cols["batch"] = np.full(rows, b, dtype=np.int64)
+                    cols["row"] = np.arange(rows, dtype=np.int64)
+                    wall += time.perf_counter() - t0
+                    if state is not None:
+                        arrays = {f"c:{k}": v for k, v in cols.items()}
+                        arrays.update({f"t:{k}": v for k, v in tr.items()} if b == 0 else {})
+                        state.save_npz(unit, arrays)
                 parts.append(cols)
                 if b == 0:
                     traces = tr if n_trace else {}
@@ -236,9 +251,8 @@ def evaluate_controllers(
                 "episodes": int(episodes),
                 "batch": int(batch),
                 "batch_sizes": sizes,
-                "batch_seeds": seeds,
-                "max_steps": next(iter(sims.values())).max_steps,
-                "wall_s": time.perf_counter() - t0,
+                "max_steps": max_steps,
+                "wall_s": wall,
             }
             tables[name] = EpisodeTable(name, columns, traces, meta)
     finally:
@@ -248,6 +262,11 @@ def evaluate_controllers(
             bar.close()
     check_common_episodes(tables)
     return tables
+
+
+def _unit(controller: str, batch: int) -> str:
+    """Name of one (controller, batch) unit of an evaluation campaign."""
+    return f"{controller}-batch{batch:06d}"
 
 
 def check_common_episodes(tables: Mapping[str, Mapping[str, np.ndarray]]) -> None:

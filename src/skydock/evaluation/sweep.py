@@ -46,11 +46,12 @@ from skydock.config_base import derived_from, get_value, iter_params
 from skydock.controllers.base import Controller
 from skydock.controllers.registry import make_controller
 from skydock.errors import SkydockError
-from skydock.evaluation.campaign import CRN_FIELDS, DEFAULT_BATCH, EpisodeTable, evaluate_controllers
+from skydock.evaluation.campaign import CRN_FIELDS, DEFAULT_BATCH, EpisodeTable, batch_sizes, evaluate_controllers
 from skydock.evaluation.metrics import outcome_counts, wilson_interval
 from skydock.progress import plural, progress_bar
 from skydock.rng import SEED_SPACE_EVAL, SEED_SPACE_TRAIN, SEED_SPACE_TUNE
 from skydock.runio import save_figure_atomic
+from skydock.runstate import CampaignState
 from skydock.sim.outcomes import Outcome
 
 SCHEMA = "skydock-sweep/1"
@@ -371,13 +372,17 @@ def run_sweep(
     progress: bool = False,
     factory: ControllerFactory | None = None,
     on_point: PointCallback | None = None,
+    state: CampaignState | None = None,
 ) -> dict[str, Any]:
     """Run every point of ``grid``; returns the ``metrics.json`` dict (without the file names).
 
     ``controllers``: registry names, or a mapping column name -> registry name (the same
     controller may then run twice under two names). ``difficulty`` defaults to the
     config's ``evaluation.difficulty``. ``on_point(point, point_cfg, tables)`` is called
-    after each point (tests, custom analyses).
+    after each point that runs (tests, custom analyses). ``state``: each point is a shard of
+    the campaign; points already done are loaded instead of run (``--resume``). The dict
+    depends on the campaign only; wall-clock times are under the key ``timing`` (for
+    ``timing.json``, not ``metrics.json``).
     """
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
@@ -391,8 +396,14 @@ def run_sweep(
     meta: dict[str, Any] = {}
     t0 = time.perf_counter()
     bar = progress_bar(points, desc="sweep", unit="point", enabled=progress, leave=True)
+    point_wall: list[float | None] = []
     try:
-        for pt in bar:
+        for i, pt in enumerate(bar):
+            unit = f"point{i:04d}"
+            if state is not None and state.is_done(unit):
+                results.append(state.load_json(unit))
+                point_wall.append(None)
+                continue
             bar.set_postfix_str(f"{pt.param.name}={pt.label}", refresh=False)
             pcfg = pt.param.config_at(cfg, pt.index)
             ctrl = {name: make(kind, pcfg) for name, kind in kinds.items()}
@@ -408,17 +419,20 @@ def run_sweep(
                 world=world,
             )
             meta = next(iter(tables.values())).meta
-            results.append(
+            row = _json_clean(
                 {
                     "param": pt.param.name,
                     "value": pt.value,
                     "label": pt.label,
                     "overrides": pt.param.overrides(pt.value),
                     "max_steps": meta["max_steps"],
-                    "wall_s": time.perf_counter() - tp,
                     "controllers": {name: point_metrics(t) for name, t in tables.items()},
                 }
-            )
+            )  # as it reads back from its shard: a resumed sweep gives the same bytes
+            point_wall.append(time.perf_counter() - tp)
+            if state is not None:
+                state.save_json(unit, row)
+            results.append(row)
             if on_point is not None:
                 on_point(pt, pcfg, tables)
     finally:
@@ -435,8 +449,7 @@ def run_sweep(
         "seed_space_name": _SPACE_NAMES[SEED_SPACE_EVAL],
         "difficulty": difficulty,
         "batch": int(batch),
-        "batch_sizes": meta.get("batch_sizes"),
-        "batch_seeds": meta.get("batch_seeds"),
+        "batch_sizes": batch_sizes(int(episodes), int(batch)),
         "controllers": list(kinds),
         "controller_kinds": kinds,
         "unsafe_contact_source": sources[0] if len(sources) == 1 else sources,
@@ -456,9 +469,22 @@ def run_sweep(
         "n_points": len(points),
         "total_episodes": total,
         "points": results,
-        "sweep_wall_s": wall,
-        "episodes_per_s": total / wall if wall > 0 else None,
+        "timing": {
+            "sweep_wall_s": wall,
+            "points_wall_s": point_wall,
+            "resumed_points": sum(w is None for w in point_wall),
+            "episodes_per_s": total / wall if wall > 0 and all(w is not None for w in point_wall) else None,
+        },
     }
+
+
+def _json_clean(obj: Any) -> Any:
+    """``obj`` as it reads back from a JSON file (numpy values converted, non-finite floats as None)."""
+    import json
+
+    from skydock.runio import _clean, _default
+
+    return json.loads(json.dumps(_clean(json.loads(json.dumps(obj, default=_default)))))
 
 
 # --------------------------------------------------------------------------- outputs
@@ -669,8 +695,7 @@ def sweep_report(metrics: Mapping[str, Any], figures: Mapping[str, str]) -> str:
         f"(seed {metrics['seed']}, seed space {metrics['seed_space_name']}, difficulty {metrics['difficulty']:g}); "
         "the same seed at every point.",
         "",
-        f"{plural(metrics['n_points'], 'point')}, {plural(metrics['total_episodes'], 'episode')}, "
-        f"{metrics['wall_s']:.1f} s ({metrics['episodes_per_s']:.0f} episodes/s of simulation).",
+        f"{plural(metrics['n_points'], 'point')}, {plural(metrics['total_episodes'], 'episode')} (wall-clock times: `timing.json`).",
         "",
         "Success is given with its 95 % Wilson interval; the planar error and the time to dock are medians over the "
         f"successful episodes. Unsafe contacts: {src if isinstance(src, str) else '; '.join(src)}.",

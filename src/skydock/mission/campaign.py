@@ -7,17 +7,23 @@ the paper's outdoor results table *from those log files* with the same analysis 
 field logs (:func:`skydock.mission.ulog_export.analyze_mission_logs`). The supervisor's own
 end state is kept beside it as a cross-check, never as the result.
 
-Seeds: batch ``b`` of a campaign with seed ``s`` simulates with world seed
-``s * 100003 + b`` on the evaluation seed space; the batch size is part of the definition
-of a campaign (as for ``skydock evaluate``).
+Trials: trial ``k`` of a campaign with seed ``s`` is defined by ``(s, k)`` alone (its random
+streams are keyed by the trial index in :data:`~skydock.rng.SEED_SPACE_MISSION`, and it flies
+in grid cell ``k mod mission.batch`` of a model laid out by the config): trial 0 of a 3-trial
+campaign is trial 0 of a 20-trial one, and ``skydock mission --trial K`` / ``render --trial K``
+re-run exactly trial K. Batches bound memory only.
+
+Streaming and resuming: :func:`run_campaign` handles one trace at a time (written as logs,
+analysed, then dropped), and with a :class:`~skydock.runstate.CampaignState` saves each
+batch's results as a shard, so that a killed campaign continues with ``--resume``.
 """
 
 from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +35,8 @@ from skydock.controllers.base import Controller
 from skydock.evaluation.metrics import wilson_interval
 from skydock.mission.trace import MissionTrace
 from skydock.progress import plural
+from skydock.rng import SEED_SPACE_MISSION
+from skydock.runstate import CampaignState
 
 TABLE_ROWS = (
     ("airborne_deployment", "Airborne deployment"),
@@ -188,27 +196,40 @@ def summarize_trace(trace: MissionTrace) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------- simulation
 
 
+def trial_batches(trials: int | Sequence[int], batch: int) -> list[list[int]]:
+    """The trial indices of a campaign (``range(trials)`` or the given list) in batches of at most ``batch``.
+
+    Batches only bound memory and share a MuJoCo model: a trial's result does not depend on them.
+    """
+    ids = list(range(int(trials))) if isinstance(trials, (int, np.integer)) else [int(t) for t in trials]
+    return [ids[i : i + batch] for i in range(0, len(ids), batch)]
+
+
 def simulate_missions(
     cfg: SkydockConfig,
     scenario: str,
-    trials: int,
+    trials: int | Sequence[int],
     seed: int,
     controller: Controller,
     on_batch: Callable[[list[MissionTrace]], None] | None = None,
     progress: Callable[[int], None] | None = None,
+    on_trace: Callable[[MissionTrace], None] | None = None,
 ) -> list[MissionTrace]:
-    """Simulate ``trials`` missions in batches; ``on_batch`` receives each batch's traces as it finishes.
+    """Simulate trials ``range(trials)`` (or the listed trial indices) of campaign ``seed``.
 
-    ``progress(n)``: ``n`` more missions have ended (called during a batch as each mission's supervisor
-    finishes, and at the batch's end for those the time limit stopped), so a bar moves per mission.
+    Trial ``k`` is defined by ``(seed, k)`` alone (:data:`~skydock.rng.SEED_SPACE_MISSION`): the
+    same mission in a campaign of any size and when simulated alone. ``on_trace`` receives each
+    trace as its batch finishes and nothing is kept (what ``run_campaign`` uses, so memory does
+    not grow with the number of trials); else ``on_batch`` receives each batch's traces and all
+    are returned. ``progress(n)``: ``n`` more missions have ended (called during a batch as each
+    mission's supervisor finishes, and at the batch's end for those the time limit stopped).
     """
     from skydock.sim.rigid.mission_world import MissionWorld
 
     out: list[MissionTrace] = []
-    batch = cfg.mission.batch
-    for b, first in enumerate(range(0, trials, batch)):
-        k = min(batch, trials - first)
-        world = MissionWorld(k, cfg, scenario, controller, seed=seed * 100003 + b, first_trial=first)
+    for ids in trial_batches(trials, cfg.mission.batch):
+        k = len(ids)
+        world = MissionWorld(k, cfg, scenario, controller, seed=seed, seed_space=SEED_SPACE_MISSION, trials=ids)
         ended = [0]
 
         def tick(_t_s: float, world: MissionWorld = world, ended: list[int] = ended) -> None:
@@ -219,23 +240,30 @@ def simulate_missions(
                 ended[0] = n
 
         try:
-            traces = world.run(progress=None if progress is None else tick)
+            if on_trace is not None:
+                world.run(progress=None if progress is None else tick, on_trace=on_trace)
+                traces: list[MissionTrace] = []
+            else:
+                traces = world.run(progress=None if progress is None else tick)
         finally:
             world.close()
         if progress is not None and k > ended[0]:
             progress(k - ended[0])
-        if on_batch is not None:
-            on_batch(traces)
-        out.extend(traces)
+        if on_trace is None:
+            if on_batch is not None:
+                on_batch(traces)
+            out.extend(traces)
     return out
 
 
-def record_mission(cfg: SkydockConfig, scenario: str, seed: int, controller: Controller | None = None) -> MissionTrace:
-    """One mission (trial 0 of a one-mission campaign with ``seed``), for the video and examples."""
+def record_mission(
+    cfg: SkydockConfig, scenario: str, seed: int, controller: Controller | None = None, trial: int = 0
+) -> MissionTrace:
+    """Trial ``trial`` of mission campaign ``seed``, simulated alone (for the video and examples)."""
     from skydock.controllers.registry import make_controller
 
     ctrl = controller if controller is not None else make_controller("ppo", cfg)
-    return simulate_missions(replace(cfg, mission=replace(cfg.mission, batch=1)), scenario, 1, seed, ctrl)[0]
+    return simulate_missions(cfg, scenario, [trial], seed, ctrl)[0]
 
 
 # ---------------------------------------------------------------------------------------------- results
@@ -411,7 +439,7 @@ def write_report(path: Path, agg: dict[str, Any], results: list[MissionResult], 
         "",
         f"{plural(agg['trials'], 'randomised deploy-sortie-return-recover-descend mission')} in the MuJoCo "
         "rigid-body world, "
-        f"controller `{meta['controller']}`, seed {meta['seed']}, {meta['wall_s']:.1f} s wall time. Every number "
+        f"controller `{meta['controller']}`, seed {meta['seed']}. Every number "
         "below except the invariants is computed from the two PX4-format ULog files of each mission "
         "(`logs/`), with the same analysis as for field logs.",
         "",
@@ -482,11 +510,21 @@ def run_campaign(
     gps_layout: str = "v115",
     keep_traces: bool = False,
     progress: bool = True,
+    state: CampaignState | None = None,
+    trial_ids: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """Simulate, log, analyse and tabulate; writes ``metrics.json``, ``results.csv``, ``report.md``, ``logs/``.
 
+    Trials ``range(trials)``, or only ``trial_ids``. Each trace is written as its two ULog files
+    (``logs/trialNNNN/``), analysed and dropped as soon as its batch ends: memory does not grow
+    with the number of trials. With ``state``, each batch's results are a shard of the
+    campaign, loaded instead of simulated when a killed run is resumed. ``metrics.json``,
+    ``results.csv`` and ``report.md`` depend only on the campaign (wall time: ``timing.json``;
+    the returned dict carries ``wall_s`` besides).
+
     Raises :class:`InvariantViolationError` (after writing every output) if any mission broke an invariant.
     """
+    import shutil
     import time
 
     from skydock.errors import InputFileError
@@ -497,14 +535,24 @@ def run_campaign(
     t0 = time.perf_counter()
     log_dir = out_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
+    ids_all = list(range(int(trials))) if trial_ids is None else [int(t) for t in trial_ids]
     results: list[MissionResult] = []
-    bar = progress_bar(total=trials, desc=f"missions ({scenario})", unit="mission", enabled=progress)
-
     metas: list[dict[str, Any]] = []
+    resumed = 0
+    bar = progress_bar(total=len(ids_all), desc=f"missions ({scenario})", unit="mission", enabled=progress)
 
-    def on_batch(traces: list[MissionTrace]) -> None:
-        for tr in traces:
-            metas.append(tr.meta)
+    def simulate_batch(ids: list[int]) -> dict[str, Any]:
+        for k in ids:  # a killed run may have left part of this batch's logs: they are rewritten
+            for stale in (log_dir / f"trial{k:04d}", out_dir / "traces" / f"trial{k:04d}.npz"):
+                if stale.is_dir():
+                    shutil.rmtree(stale)
+                elif stale.exists():
+                    stale.unlink()
+        rows: list[dict[str, Any]] = []
+        batch_metas: list[dict[str, Any]] = []
+
+        def on_trace(tr: MissionTrace) -> None:
+            batch_metas.append({"trial": tr.meta.get("trial"), "aborted_attempts": tr.meta.get("aborted_attempts", [])})
             if keep_traces:
                 (out_dir / "traces").mkdir(exist_ok=True)
                 tr.save(out_dir / "traces" / f"trial{int(tr.meta['trial']):04d}.npz")
@@ -524,13 +572,28 @@ def run_campaign(
                     **{k: sup[k] for k in ("supervisor_success", "final_phase_carrier", "final_phase_child",
                                            "end_reason", "attempts", "aborts", "link_holds", "duration_s")},
                 )  # fmt: skip
-            results.append(res)
+            rows.append(_result_json(res))
+
+        simulate_missions(cfg, scenario, ids, seed, controller, on_trace=on_trace, progress=bar.update)
+        order = np.argsort([r["trial"] for r in rows], kind="stable")
+        return _json_clean({"results": [rows[i] for i in order], "metas": [batch_metas[i] for i in order]})
 
     try:
-        simulate_missions(cfg, scenario, trials, seed, controller, on_batch=on_batch, progress=bar.update)
+        for ids in trial_batches(ids_all, cfg.mission.batch):
+            unit = f"{scenario}-trials{ids[0]:06d}"
+            if state is not None and state.is_done(unit):
+                shard = state.load_json(unit)
+                resumed += len(ids)
+                bar.update(len(ids))
+            else:
+                shard = simulate_batch(ids)
+                if state is not None:
+                    state.save_json(unit, shard)
+            # the same JSON values whether just simulated or resumed: identical results either way
+            results.extend(MissionResult(**r) for r in shard["results"])
+            metas.extend(shard["metas"])
     finally:
         bar.close()
-    wall = time.perf_counter() - t0
     agg = aggregate(results, scenario)
     crossings = [r.paused_crossings for r in results]
     agg["paused_crossings"] = int(sum(crossings))
@@ -540,7 +603,8 @@ def run_campaign(
     meta = {
         "controller": getattr(controller, "name", "?"),
         "seed": seed,
-        "wall_s": wall,
+        "seed_space": SEED_SPACE_MISSION,
+        "trial_ids": ids_all if trial_ids is not None else None,
         "dwell_s": cfg.mission.docking.dwell_s,
         "allowance_s": cfg.mission.gate_invariant_allowance_s,
         "gps_layout": gps_layout,
@@ -554,7 +618,9 @@ def run_campaign(
             write_outputs(res0, out_dir / f"trial{first.trial:04d}_analysis")
         except (InputFileError, OSError, ValueError):
             pass
+    wall = time.perf_counter() - t0
     metrics = {**agg, "meta": meta, "missions": [_result_json(r) for r in results]}
+    write_json_atomic(out_dir / "timing.json", {"wall_s": wall, "resumed_trials": resumed})
     write_json_atomic(out_dir / "metrics.json", metrics)
     write_text_atomic(out_dir / "results.csv", _csv(results))
     write_report(out_dir / "report.md", agg, results, meta)
@@ -563,7 +629,16 @@ def run_campaign(
             f"{plural(len(agg['invariant_violations']), 'safety-invariant violation')} in {scenario} missions "
             f"(first: {agg['invariant_violations'][0]}); results in {out_dir}"
         )
-    return metrics
+    return {**metrics, "wall_s": wall}
+
+
+def _json_clean(obj: Any) -> Any:
+    """``obj`` as it reads back from a JSON file (numpy values converted, non-finite floats as None)."""
+    import json
+
+    from skydock.runio import _clean, _default
+
+    return json.loads(json.dumps(_clean(json.loads(json.dumps(obj, default=_default)))))
 
 
 def _result_json(r: MissionResult) -> dict[str, Any]:

@@ -297,9 +297,17 @@ class MissionConfig:
         unit="m",
         lo=100.0,
         hi=5000.0,
-        doc="Grid spacing of the missions simulated together in one MuJoCo model (far beyond any sortie).",
+        doc="Extent of each mission's ground plane (each mission has a MuJoCo model of its own, so that a trial "
+        "does not depend on the others in its batch).",
     )
-    batch: int = param(50, unit="-", lo=1, hi=512, doc="Missions simulated together in one model.")
+    batch: int = param(
+        50,
+        unit="-",
+        lo=1,
+        hi=512,
+        doc="Missions simulated together (each in its own MuJoCo model, stepped on rigid_world.threads threads); "
+        "bounds memory only: a trial's result does not depend on it.",
+    )
     trials: int = param(
         100,
         unit="missions",

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from skydock.config import MarkerConfig
+from skydock.rng import RandomSource
 
 DOWN_W = np.array([0.0, 0.0, -1.0])
 
@@ -84,9 +85,7 @@ class MarkerDetector:
     ``u`` (M, N) uniforms (dropout per frame slot), with M = :func:`frames_per_interval`.
     """
 
-    def __init__(
-        self, n: int, cfg: MarkerConfig, dt_s: float, rng: np.random.Generator, dtype: Any = np.float64
-    ) -> None:
+    def __init__(self, n: int, cfg: MarkerConfig, dt_s: float, rng: RandomSource, dtype: Any = np.float64) -> None:
         self.cfg = cfg
         self.rng = rng
         self.dtype = dtype

@@ -7,12 +7,13 @@ from typing import Any
 import numpy as np
 
 from skydock.config import RangeSensorConfig
+from skydock.rng import RandomSource
 
 
 class RangeSensor:
     """Returns ``(range_m, valid)``; invalid on dropout or beyond ``max_range_m`` (value then NaN)."""
 
-    def __init__(self, cfg: RangeSensorConfig, rng: np.random.Generator, dtype: Any = np.float64) -> None:
+    def __init__(self, cfg: RangeSensorConfig, rng: RandomSource, dtype: Any = np.float64) -> None:
         self.cfg = cfg
         self.rng = rng
         self.dtype = dtype

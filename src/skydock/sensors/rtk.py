@@ -7,12 +7,13 @@ from typing import Any
 import numpy as np
 
 from skydock.config import RelativeBiasConfig, RTKConfig
+from skydock.rng import RandomSource
 
 
 class RTKReceiver:
     """White Gaussian noise on position (ENU, m) and velocity (m/s); horizontal and vertical std differ."""
 
-    def __init__(self, cfg: RTKConfig, rng: np.random.Generator, dtype: Any = np.float64) -> None:
+    def __init__(self, cfg: RTKConfig, rng: RandomSource, dtype: Any = np.float64) -> None:
         self.cfg = cfg
         self.rng = rng
         self.dtype = dtype
@@ -44,7 +45,7 @@ class RelativeStateBias:
     """
 
     def __init__(
-        self, n: int, cfg: RelativeBiasConfig, dt_s: float, rng: np.random.Generator, dtype: Any = np.float64
+        self, n: int, cfg: RelativeBiasConfig, dt_s: float, rng: RandomSource, dtype: Any = np.float64
     ) -> None:
         self.cfg = cfg
         self.rng = rng

@@ -14,6 +14,8 @@ from collections import deque
 
 import numpy as np
 
+from skydock.rng import RandomSource
+
 
 class TelemetryLink:
     """Newest-packet receiver over a lossy, delayed broadcast for ``n`` independent links."""
@@ -26,7 +28,7 @@ class TelemetryLink:
         latency_s: float,
         loss_prob: float,
         dt_s: float,
-        rng: np.random.Generator,
+        rng: RandomSource,
     ) -> None:
         self.n, self.dim, self.dt = n, dim, dt_s
         self.period_steps = max(1, round(1.0 / (rate_hz * dt_s)))
@@ -52,11 +54,14 @@ class TelemetryLink:
             self.payload[idx] = payload
             self.sent_step[idx] = self.step_count
 
-    def step(self, payload: np.ndarray, blocked: np.ndarray | None = None) -> None:
-        """Advance one control step; on a send step, broadcast ``payload`` (N, dim) (``blocked`` rows are lost)."""
+    def step(self, payload: np.ndarray, blocked: np.ndarray | None = None, u: np.ndarray | None = None) -> None:
+        """Advance one control step; on a send step, broadcast ``payload`` (N, dim) (``blocked`` rows are lost).
+
+        ``u`` (N,) uniforms for the packet losses may be given instead of drawn from ``rng``.
+        """
         k = self.step_count
         if k % self.period_steps == 0:
-            lost = self.rng.random(self.n) < self.loss_prob
+            lost = (self.rng.random(self.n) if u is None else u) < self.loss_prob
             if blocked is not None:
                 lost |= blocked
             self._queue.append((k, np.array(payload, dtype=float, copy=True), ~lost))

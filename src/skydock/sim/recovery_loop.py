@@ -29,8 +29,9 @@ from skydock.autonomy.estimator import RelativeStateEstimator
 from skydock.autonomy.observation import OBS_DIM, build_observation
 from skydock.autonomy.safety_gate import SafetyGate, gate_conditions
 from skydock.config import SkydockConfig
-from skydock.rng import component_rng
+from skydock.rng import EpisodeStreams, NoiseBlock
 from skydock.sensors import MarkerDetector, RangeSensor, RelativeStateBias, RTKReceiver
+from skydock.sensors.marker import frames_per_interval
 from skydock.sim.outcomes import Outcome
 
 REWARD_TERMS: tuple[str, ...] = (
@@ -91,10 +92,27 @@ def capture_envelope(
     )
 
 
-def episode_streams(seed: int, seed_space: int, components: tuple[str, ...]) -> dict[str, np.random.Generator]:
-    """``initial`` plus a per-step and a ``/reset`` generator for each component."""
-    names = ("initial", *components, *(f"{c}/reset" for c in components))
-    return {name: component_rng(seed, name, seed_space) for name in names}
+# What an episode draws when it starts (besides the per-step noise): the scenario streams and each
+# sensor component's "/reset" stream.
+SCENARIO_STREAMS = ("initial", "gust/reset", "carrier/reset")
+
+
+def reset_stream_names(extra: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Names of the streams an episode of the loop draws from when it starts (plus ``extra``)."""
+    return (*SCENARIO_STREAMS, *(f"{c}/reset" for c in SENSOR_COMPONENTS), *extra)
+
+
+def episode_streams(
+    n: int,
+    seed: int,
+    seed_space: int,
+    plan: list[NoiseBlock],
+    dtype: Any,
+    threaded: bool = False,
+    extra_reset: tuple[str, ...] = (),
+) -> EpisodeStreams:
+    """The per-episode streams of a world of ``n`` rows: the loop's reset streams (plus ``extra_reset``) and ``plan``."""
+    return EpisodeStreams(n, seed, seed_space, reset_stream_names(extra_reset), plan, dtype, threaded)
 
 
 @dataclass
@@ -139,8 +157,11 @@ class Scenarios:
         )
 
 
-def sample_scenarios(rng: dict[str, np.random.Generator], k: int, cfg: SkydockConfig, difficulty: float) -> Scenarios:
+def sample_scenarios(rng: Any, k: int, cfg: SkydockConfig, difficulty: float) -> Scenarios:
     """Draw ``k`` episodes at curriculum ``difficulty`` from the ``initial``, ``gust/reset`` and ``carrier/reset`` streams.
+
+    ``rng`` maps those names to generators (``numpy.random.Generator`` or the rows' per-episode
+    :class:`~skydock.rng.RowStream`), each drawing row-first shapes ``(k, ...)``.
 
     Per episode: initial radius, bearing, height and velocity; response time constant; wake gain;
     deck velocity; carrier tilt trim and oscillation; gust level (``level_min_fraction``: the
@@ -261,10 +282,22 @@ class RecoveryLoop:
             n, cfg.autonomy.estimator, self.dt, cfg.sensors.marker.latency_max_steps, cfg.episode.tau_v_cap_s, F
         )
 
-    def attach_streams(
-        self, rng: dict[str, np.random.Generator]
-    ) -> list[tuple[np.random.Generator, str, tuple[int, ...]]]:
-        """Build the sensors on their reset streams; return the per-step noise plan for the prefetcher."""
+    def noise_plan(self) -> list[NoiseBlock]:
+        """The loop's per-step noise blocks (one stream each, rows on the block's ``row_axis``)."""
+        n, slots = self.n, frames_per_interval(self.cfg.sensors.marker, self.dt)
+        return [
+            NoiseBlock("rtk_child", "normal", (2, n, 3), 1),
+            NoiseBlock("rtk_carrier", "normal", (n, 3), 0),
+            NoiseBlock("relative_bias", "normal", (n, 2), 0),
+            NoiseBlock("telemetry", "normal", (n, 5), 0),
+            NoiseBlock("marker", "normal", (slots + 1, n, 2), 1),
+            NoiseBlock("marker", "uniform", (slots, n), 1),
+            NoiseBlock("range", "normal", (n,), 0),
+            NoiseBlock("range", "uniform", (n,), 0),
+        ]
+
+    def attach_streams(self, rng: EpisodeStreams) -> None:
+        """Build the sensors on the episodes' reset streams (per-step noise comes from :meth:`noise_plan`)."""
         s, n, F = self.cfg.sensors, self.n, self.dtype
         self.rng = rng
         self.rtk_C = RTKReceiver(s.rtk, rng["rtk_child/reset"], F)
@@ -272,16 +305,8 @@ class RecoveryLoop:
         self.rel_bias = RelativeStateBias(n, s.relative_bias, self.dt, rng["relative_bias/reset"], F)
         self.marker = MarkerDetector(n, s.marker, self.dt, rng["marker/reset"], F)
         self.range = RangeSensor(s.range, rng["range/reset"], F)
-        return [
-            (rng["rtk_child"], "normal", (2, n, 3)),
-            (rng["rtk_carrier"], "normal", (n, 3)),
-            (rng["relative_bias"], "normal", (n, 2)),
-            (rng["telemetry"], "normal", (n, 5)),
-            (rng["marker"], "normal", (self.marker.slots + 1, n, 2)),
-            (rng["marker"], "uniform", (self.marker.slots, n)),
-            (rng["range"], "normal", (n,)),
-            (rng["range"], "uniform", (n,)),
-        ]
+        if self.marker.slots != frames_per_interval(s.marker, self.dt):  # pragma: no cover - one definition
+            raise RuntimeError("marker frame slots differ from the noise plan")
 
     # ------------------------------------------------------------------ episodes
 
@@ -324,7 +349,8 @@ class RecoveryLoop:
         st["time_to_dock_s"][idx] = np.nan
 
         # first navigation sample: RTK and telemetry only (no marker frame delivered yet)
-        pc, vc = self.rtk_C.measure(p_C, v_C)
+        w_rtk = self.rng["rtk_child/reset"].standard_normal((k, 2, 3), dtype=self.dtype)
+        pc, vc = self.rtk_C.measure(p_C, v_C, np.moveaxis(w_rtk, 1, 0))
         pm = self.rtk_M.measure_position(p_M)
         tel = self.rng["telemetry/reset"].standard_normal((k, 5))
         self.v_M_meas[idx] = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * tel[:, :3]

@@ -30,7 +30,7 @@ import numpy as np
 
 from skydock.config import SkydockConfig
 from skydock.disturbances import OUProcess, wake_force_n
-from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher
+from skydock.rng import SEED_SPACE_TRAIN, EpisodeStreams, NoiseBlock
 from skydock.sim.recovery_loop import (
     EPISODE_FIELDS,
     REWARD_TERMS,
@@ -109,23 +109,46 @@ class TerminalRecoverySim(LoopViews):
         self.accel_M = OUProcess(n, 3, c.carrier.accel_correlation_time_s, self.dt, F)
         self._leak = math.exp(-self.dt / c.carrier.velocity_hold_time_s)
 
-    def seed(self, seed: int) -> None:
-        """Re-seed every component (one generator per component) and reset all rows."""
+    def seed(self, seed: int, episodes: np.ndarray | None = None) -> None:
+        """Re-seed with campaign seed ``seed`` and start episodes ``episodes`` (default 0..N-1) in the rows.
+
+        Every random number of an episode comes from streams keyed by (seed, seed space, episode
+        index) (:class:`~skydock.rng.EpisodeStreams`): an episode is the same in any batch and row.
+        Rows that end under ``auto_reset`` start the next indices in row order.
+        """
         self._seed = int(seed)
-        rng = self.rng = episode_streams(self._seed, self.seed_space, COMPONENTS)
         n = self.n
+        eps = np.arange(n, dtype=np.int64) if episodes is None else np.asarray(episodes, dtype=np.int64).reshape(n)
         plan = [
-            (rng["gust"], "normal", (2, n, 3)),
-            (rng["carrier"], "normal", (n, 3)),
-            *self.loop.attach_streams(rng),
+            NoiseBlock("gust", "normal", (2, n, 3), 1),
+            NoiseBlock("carrier", "normal", (n, 3), 0),
+            *self.loop.noise_plan(),
         ]
-        old: NoisePrefetcher | None = getattr(self, "noise", None)
+        old: EpisodeStreams | None = getattr(self, "noise", None)
         if old is not None:
             old.close()
-        self.noise: NoisePrefetcher = NoisePrefetcher(
-            plan, self.dtype, threaded=n >= self.cfg.terminal.prefetch_min_envs
+        self.noise: EpisodeStreams = episode_streams(
+            n, self._seed, self.seed_space, plan, self.dtype, threaded=n >= self.cfg.terminal.prefetch_min_envs
         )
-        self._reset_rows(np.arange(n))
+        self.rng = self.noise
+        self.loop.attach_streams(self.noise)
+        self._next_episode = int(eps.max()) + 1 if eps.size else 0
+        self._start(np.arange(n), eps)
+
+    def _start(self, rows: np.ndarray, episodes: np.ndarray) -> None:
+        """Begin episodes ``episodes`` in ``rows``: their streams from the start, then the batched reset."""
+        self.noise.start(rows, episodes)
+        self._reset_state(rows)
+
+    def _reset_rows(self, idx: np.ndarray) -> None:
+        """Start the campaign's next episodes (in row order) in rows ``idx``."""
+        k = int(np.asarray(idx).shape[0])
+        self._start(np.asarray(idx), self._next_episode + np.arange(k))
+        self._next_episode += k
+
+    def episode_of(self) -> np.ndarray:
+        """(N,) index of the episode each row runs (or last ran)."""
+        return self.noise.episode.copy()
 
     def close(self) -> None:
         """Stop the noise worker thread (also done at interpreter exit)."""
@@ -135,17 +158,25 @@ class TerminalRecoverySim(LoopViews):
         """Curriculum difficulty in [0, 1], applied to episodes that start from now on."""
         self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
 
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Reset every row (re-seeding first if ``seed`` is given); returns the observation (N, 12)."""
+    def reset(self, seed: int | None = None, episodes: np.ndarray | None = None) -> np.ndarray:
+        """Reset every row; returns the observation (N, 12).
+
+        With ``seed``: re-seed and start ``episodes`` (default 0..N-1). Without: the rows start the
+        campaign's next episode indices.
+        """
         if seed is not None:
-            self.seed(seed)
+            self.seed(seed, episodes)
         else:
-            self._reset_rows(np.arange(self.n))
+            if episodes is None:
+                episodes = self._next_episode + np.arange(self.n)
+            self._next_episode = max(self._next_episode, int(np.max(episodes)) + 1)
+            self._start(np.arange(self.n), np.asarray(episodes))
         return self.obs.copy()
 
     # ------------------------------------------------------------------ episodes
 
-    def _reset_rows(self, idx: np.ndarray) -> None:
+    def _reset_state(self, idx: np.ndarray) -> None:
+        """The batched reset of rows ``idx`` (their episodes' streams already started and bound)."""
         k = idx.shape[0]
         if k == 0:
             return

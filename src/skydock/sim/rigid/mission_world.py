@@ -1,4 +1,4 @@
-"""The full mission in the MuJoCo rigid-body world: N independent missions in one model.
+"""The full mission in the MuJoCo rigid-body world: N independent missions, each in its own model.
 
 Each mission starts with the carrier resting on the ground on its landing gear and the
 child seated and latched on the deck. Every control step (50 ms) the world
@@ -22,7 +22,7 @@ child seated and latched on the deck. Every control step (50 ms) the world
 6. records a :class:`~skydock.mission.trace.MissionTrace` row per mission.
 
 Frames: each mission's frame is world ENU with its origin on the ground below the
-carrier's start (the model's grid cell at z = 0).
+carrier's start (the origin of its model).
 
 In the terminal phase the loop's estimator takes the carrier's deck position and velocity
 from the telemetry link (the newest packet, extrapolated over its age), as the child would;
@@ -32,6 +32,7 @@ in training and ``skydock evaluate`` it uses the carrier's RTK fix directly.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -48,7 +49,7 @@ from skydock.autonomy.mission import (
 from skydock.config import SkydockConfig
 from skydock.controllers.base import Controller
 from skydock.mission.trace import MissionTrace, PhaseTransition, VehicleTrace
-from skydock.rng import SEED_SPACE_EVAL, component_rng
+from skydock.rng import SEED_SPACE_EVAL, NoiseBlock
 from skydock.sensors import RangeSensor, RTKReceiver
 from skydock.sensors.telemetry import TelemetryLink
 from skydock.sim.recovery_loop import capture_envelope, sample_scenarios
@@ -70,12 +71,17 @@ class MissionWorld(RigidRecoveryWorld):
         seed: int = 0,
         seed_space: int = SEED_SPACE_EVAL,
         first_trial: int = 0,
+        trials: Sequence[int] | np.ndarray | None = None,
     ) -> None:
         self.mission = cfg.mission
         self.mission.scenario(scenario)  # validates the name
         self.scenario = scenario
         self.controller = controller
-        self.first_trial = first_trial
+        ids = first_trial + np.arange(n_missions) if trials is None else np.asarray(trials, dtype=np.int64)
+        if ids.shape != (n_missions,) or (ids.size and int(ids.min()) < 0):
+            raise ValueError("trials: one non-negative trial index per mission")
+        self.trial_ids = ids
+        self.first_trial = int(ids[0]) if ids.size else first_trial
         super().__init__(
             n_missions, cfg, seed=seed, seed_space=seed_space, difficulty=1.0, auto_reset=False, track_stats=True
         )
@@ -89,18 +95,47 @@ class MissionWorld(RigidRecoveryWorld):
         """Carrier CoM height above the ground when resting on its gear (gear feet are 2 cm spheres)."""
         return self.mission.ground_altitude_m + self.world.carrier_gear_height_m + 0.02
 
+    def _shard_pairs(self) -> int:
+        """One MuJoCo model per mission.
+
+        MuJoCo's constraint solver scales its termination tests by the whole model's size, so a
+        mission sharing a model with others differs from itself alone in the last bits (~1e-19 m
+        after the first touchdown) and may drift further: with a model of its own, trial ``k`` is
+        the same, bit for bit, in a campaign of any size and when re-run alone. The models are
+        stepped on ``rigid_world.threads`` worker threads.
+        """
+        return 1
+
     def _grid_origin(self) -> np.ndarray:
+        """Every mission at the origin of its own model (the frame origin on the ground below the carrier)."""
         o = super()._grid_origin()
-        side = int(np.ceil(np.sqrt(self.n)))
-        i = np.arange(self.n)
-        o[:, 0] = self.mission.spacing_m * (i % side)
-        o[:, 1] = self.mission.spacing_m * (i // side)
-        o[:, 2] = 0.0
+        o[:] = 0.0
         return o
+
+    def seed(self, seed: int, episodes: np.ndarray | None = None) -> None:
+        """Re-seed; the rows' episodes are their trials (``trial_ids``) unless ``episodes`` is given."""
+        super().seed(seed, self.trial_ids if episodes is None else episodes)
+
+    def _extra_noise_plan(self) -> list[NoiseBlock]:
+        """Per-step noise of the mission's own sensors: both vehicles' navigation RTK, both range sensors, both links."""
+        n = self.n
+        return [
+            NoiseBlock("mission/rtk_carrier", "normal", (2, n, 3), 1),
+            NoiseBlock("mission/rtk_child", "normal", (2, n, 3), 1),
+            NoiseBlock("mission/range_child", "normal", (n,), 0),
+            NoiseBlock("mission/range_child", "uniform", (n,), 0),
+            NoiseBlock("mission/range_carrier", "normal", (n,), 0),
+            NoiseBlock("mission/range_carrier", "uniform", (n,), 0),
+            NoiseBlock("mission/link_mc", "uniform", (n,), 0),
+            NoiseBlock("mission/link_cm", "uniform", (n,), 0),
+        ]
+
+    def _extra_reset_streams(self) -> tuple[str, ...]:
+        return ("mission/route", "mission/range/reset")
 
     # ------------------------------------------------------------------ missions
 
-    def _reset_rows(self, idx: np.ndarray) -> None:
+    def _reset_state(self, idx: np.ndarray) -> None:
         """Start missions in rows ``idx``: on the ground, the child seated and latched."""
         if idx.shape[0] != self.n:
             raise ValueError("missions start together: reset all rows")
@@ -131,35 +166,20 @@ class MissionWorld(RigidRecoveryWorld):
         self.loop.ended[:] = True
 
         # autonomy-side randomness of each mission: the route's bearing and scale
-        route = component_rng(self._seed, "mission/route", self.seed_space)
+        route = self.noise["mission/route"]
         sc_cfg = m.scenario(self.scenario)
         bearing = np.radians(sc_cfg.bearing_jitter_deg) * (2.0 * route.random(n) - 1.0)
         scale = 1.0 + sc_cfg.scale_jitter * (2.0 * route.random(n) - 1.0)
+        # the mission's own sensors: their per-step noise is drawn from the trial's streams (mission_step)
         s = self.cfg.sensors
-        self.nav_rtk_M = RTKReceiver(s.rtk, component_rng(self._seed, "mission/rtk_carrier", self.seed_space))
-        self.nav_rtk_C = RTKReceiver(s.rtk, component_rng(self._seed, "mission/rtk_child", self.seed_space))
+        self.nav_rtk_M = RTKReceiver(s.rtk, route)
+        self.nav_rtk_C = RTKReceiver(s.rtk, route)
         rng_cfg = s.range
-        self.range_C = RangeSensor(rng_cfg, component_rng(self._seed, "mission/range_child", self.seed_space))
-        self.range_M = RangeSensor(rng_cfg, component_rng(self._seed, "mission/range_carrier", self.seed_space))
+        self.range_C = RangeSensor(rng_cfg, route)
+        self.range_M = RangeSensor(rng_cfg, route)
         L = m.link
-        self.link_MC = TelemetryLink(
-            n,
-            6,
-            L.rate_hz,
-            L.latency_s,
-            L.loss_prob,
-            self.dt,
-            component_rng(self._seed, "mission/link_mc", self.seed_space),
-        )
-        self.link_CM = TelemetryLink(
-            n,
-            6,
-            L.child_state_rate_hz,
-            L.latency_s,
-            L.loss_prob,
-            self.dt,
-            component_rng(self._seed, "mission/link_cm", self.seed_space),
-        )
+        self.link_MC = TelemetryLink(n, 6, L.rate_hz, L.latency_s, L.loss_prob, self.dt, route)
+        self.link_CM = TelemetryLink(n, 6, L.child_state_rate_hz, L.latency_s, L.loss_prob, self.dt, route)
         seated_range = self.seated_range_C
         self.geometry = MissionGeometry(
             seated_range_child_m=seated_range,
@@ -180,11 +200,23 @@ class MissionWorld(RigidRecoveryWorld):
 
     # ------------------------------------------------------------------ sensing
 
-    def _sense_ranges(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Both range sensors' readings now: (child value, valid, carrier value, valid), m."""
+    def _sense_ranges(
+        self, st: dict[str, np.ndarray], noise: list[np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Both range sensors' readings now: (child value, valid, carrier value, valid), m.
+
+        ``noise``: this step's mission noise blocks (:meth:`_extra_noise_plan`); at the start of the
+        missions, the trials' ``mission/range/reset`` streams.
+        """
         rC_true, rM_true = self._range_truth(st)
-        rC, rC_ok = self.range_C.measure(np.nan_to_num(rC_true, nan=np.inf))
-        rM, rM_ok = self.range_M.measure(np.nan_to_num(rM_true, nan=np.inf))
+        if noise is None:
+            r = self.noise["mission/range/reset"]
+            w, u = r.standard_normal((self.n, 2)), r.random((self.n, 2))
+            wC, uC, wM, uM = w[:, 0], u[:, 0], w[:, 1], u[:, 1]
+        else:
+            wC, uC, wM, uM = noise[2:6]
+        rC, rC_ok = self.range_C.measure(np.nan_to_num(rC_true, nan=np.inf), wC, uC)
+        rM, rM_ok = self.range_M.measure(np.nan_to_num(rM_true, nan=np.inf), wM, uM)
         return rC, rC_ok, rM, rM_ok
 
     def _ground_z(self) -> np.ndarray:
@@ -219,9 +251,11 @@ class MissionWorld(RigidRecoveryWorld):
         """One control step of every mission (see the module docstring)."""
         m, dt = self.mission, self.dt
         t = self.control_steps * dt
+        blocks = self.noise.take()  # this step's noise of every trial, from the trials' own streams
+        mission_noise = blocks[len(blocks) - self._n_extra_noise :]
         st = self._true_state()
-        pM, vM = self.nav_rtk_M.measure(st["p_M"], st["v_M"])
-        pC, vC = self.nav_rtk_C.measure(st["p_C"], st["v_C"])
+        pM, vM = self.nav_rtk_M.measure(st["p_M"], st["v_M"], mission_noise[0])
+        pC, vC = self.nav_rtk_C.measure(st["p_C"], st["v_C"], mission_noise[1])
         since_release = t - self.sup.t_release
         L = m.link
         outage = (
@@ -229,8 +263,8 @@ class MissionWorld(RigidRecoveryWorld):
             & (since_release >= L.outage_start_s)
             & (since_release < L.outage_start_s + L.outage_duration_s)
         )
-        self.link_MC.step(np.concatenate([pM, vM], axis=1), blocked=outage)
-        self.link_CM.step(np.concatenate([pC, vC], axis=1), blocked=outage)
+        self.link_MC.step(np.concatenate([pM, vM], axis=1), blocked=outage, u=mission_noise[6])
+        self.link_CM.step(np.concatenate([pC, vC], axis=1), blocked=outage, u=mission_noise[7])
         rC, rC_ok, rM, rM_ok = self._ranges  # sensed at the end of the previous step
         terminal_rows = np.isin(self.sup.phase_C, (Phase.TERMINAL, Phase.VERIFY))
         inp = MissionInputs(
@@ -257,6 +291,7 @@ class MissionWorld(RigidRecoveryWorld):
         starts = np.flatnonzero(cmd.terminal_start)
         nav_p, nav_v = self._carrier_nav(0.0)
         if starts.size:
+            self.noise.bind(starts)  # a new attempt draws from its trial's reset streams
             self.loop.reset_rows(
                 starts,
                 st["p_C"][starts],
@@ -277,9 +312,11 @@ class MissionWorld(RigidRecoveryWorld):
         if opened.size:
             self.release(opened)
 
-        sensor_noise = self._advance(v_ref)
+        sensor_noise = self._advance(v_ref, blocks)
         st2 = self._true_state()
-        self._ranges = self._sense_ranges(st2)  # one sensor per vehicle: the estimator's and the supervisor's
+        self._ranges = self._sense_ranges(
+            st2, mission_noise
+        )  # one sensor per vehicle: the estimator's and the supervisor's
         self.loop.observe(
             a,
             st2["p_C"],
@@ -375,8 +412,14 @@ class MissionWorld(RigidRecoveryWorld):
 
     # ------------------------------------------------------------------ campaign
 
-    def run(self, tail_s: float = 2.0, progress: Any = None) -> list[MissionTrace]:
-        """Simulate until every mission has ended (plus ``tail_s``) or the time limit; one trace per mission."""
+    def run(
+        self, tail_s: float = 2.0, progress: Any = None, on_trace: Callable[[MissionTrace], None] | None = None
+    ) -> list[MissionTrace]:
+        """Simulate until every mission has ended (plus ``tail_s``) or the time limit; one trace per mission.
+
+        ``on_trace``: called with each mission's trace in turn instead of returning them (the list is
+        then empty), so that only one trace is held at a time besides the batch's recorded samples.
+        """
         m = self.mission
         max_steps = math.ceil(m.time_limit_s / self.dt)
         tail = math.ceil(tail_s / self.dt)
@@ -390,12 +433,27 @@ class MissionWorld(RigidRecoveryWorld):
             if done.all() and self.control_steps >= int(self.end_step.max()):
                 break
         self.end_step[self.end_step < 0] = self.control_steps
-        return [self._trace(i) for i in range(self.n)]
+        # the recorded samples as (steps, missions, ...) arrays, once for the batch; the per-step lists go
+        T = int(min(int(self.end_step.max()), self.control_steps))
+        self._stacked = {k: np.stack(v[:T]) for k, v in self._rec.items()}
+        self._rec = {}
+        out: list[MissionTrace] = []
+        try:
+            for i in range(self.n):
+                tr = self._trace(i)
+                if on_trace is None:
+                    out.append(tr)
+                else:
+                    on_trace(tr)
+                del tr
+        finally:
+            self._stacked = {}
+        return out
 
     def _trace(self, i: int) -> MissionTrace:
         m = self.mission
         T = int(min(self.end_step[i], self.control_steps))
-        R = {k: np.stack(v[:T]) for k, v in self._rec.items()}
+        R = {k: v[:T] for k, v in self._stacked.items()}
         t = R["t"][:, 0]
         qpos = R["qpos"][:, i]
         qvel = R["qvel"][:, i]
@@ -432,7 +490,7 @@ class MissionWorld(RigidRecoveryWorld):
         flags = {k: R[k][:, i].astype(bool) for k in (*FLAG_NAMES, "captured")}
         flags["attempt"] = R["attempt"][:, i].astype(np.int64)
         flags["gap_true_m"] = R["gap_true"][:, i]
-        trial = self.first_trial + i
+        trial = int(self.trial_ids[i])
         transitions = [
             PhaseTransition(tr.t_s, tr.vehicle, tr.src.name.lower(), tr.dst.name.lower(), tr.reason)
             for tr in self.sup.transitions

@@ -50,7 +50,7 @@ import numpy as np
 from skydock.config import SkydockConfig
 from skydock.disturbances import OUProcess
 from skydock.errors import ConfigError
-from skydock.rng import SEED_SPACE_TRAIN, NoisePrefetcher
+from skydock.rng import SEED_SPACE_TRAIN, EpisodeStreams, NoiseBlock
 from skydock.sim.recovery_loop import (
     SENSOR_COMPONENTS,
     LoopViews,
@@ -236,10 +236,14 @@ class RigidRecoveryWorld(LoopViews):
         s = self.world.spacing_m
         return np.stack([s * (i % side), s * (i // side), np.full(n, self.world.altitude_m)], axis=1)
 
+    def _shard_pairs(self) -> int:
+        """Pairs per MuJoCo model (``rigid_world.shard_pairs``; a derived world may choose otherwise)."""
+        return int(self.world.shard_pairs)
+
     def _build_shards(self) -> list[Shard]:
         """The MuJoCo models of ``shard_pairs`` consecutive pairs each (the last may hold fewer), at their cells."""
         out = []
-        per = self.world.shard_pairs
+        per = self._shard_pairs()
         for s, lo in enumerate(range(0, self.n, per)):
             hi = min(lo + per, self.n)
             k = hi - lo
@@ -343,13 +347,51 @@ class RigidRecoveryWorld(LoopViews):
 
     # ------------------------------------------------------------------ seeding and episodes
 
-    def seed(self, seed: int) -> None:
-        """Re-seed every component and reset all rows."""
+    def seed(self, seed: int, episodes: np.ndarray | None = None) -> None:
+        """Re-seed with campaign seed ``seed`` and start episodes ``episodes`` (default 0..N-1) in the rows.
+
+        As the terminal world: every random number of an episode comes from streams keyed by
+        (seed, seed space, episode index) (:class:`~skydock.rng.EpisodeStreams`).
+        """
         self._seed = int(seed)
-        rng = self.rng = episode_streams(self._seed, self.seed_space, COMPONENTS)
-        plan = [(rng["gust"], "normal", (2, self.n, 3)), *self.loop.attach_streams(rng)]
-        self.noise = NoisePrefetcher(plan, self.dtype, threaded=False)
-        self._reset_rows(np.arange(self.n))
+        n = self.n
+        eps = np.arange(n, dtype=np.int64) if episodes is None else np.asarray(episodes, dtype=np.int64).reshape(n)
+        old: EpisodeStreams | None = getattr(self, "noise", None)
+        if old is not None:
+            old.close()
+        extra = self._extra_noise_plan()
+        self._n_extra_noise = len(extra)
+        plan = [NoiseBlock("gust", "normal", (2, n, 3), 1), *self.loop.noise_plan(), *extra]
+        self.noise: EpisodeStreams = episode_streams(
+            n, self._seed, self.seed_space, plan, self.dtype, extra_reset=self._extra_reset_streams()
+        )
+        self.rng = self.noise
+        self.loop.attach_streams(self.noise)
+        self._next_episode = int(eps.max()) + 1 if eps.size else 0
+        self._start(np.arange(n), eps)
+
+    def _extra_noise_plan(self) -> list[NoiseBlock]:
+        """Per-step noise blocks of a derived world, drawn after the loop's (see :meth:`_advance`)."""
+        return []
+
+    def _extra_reset_streams(self) -> tuple[str, ...]:
+        """Reset streams of a derived world."""
+        return ()
+
+    def _start(self, rows: np.ndarray, episodes: np.ndarray) -> None:
+        """Begin episodes ``episodes`` in ``rows``: their streams from the start, then the batched reset."""
+        self.noise.start(rows, episodes)
+        self._reset_state(rows)
+
+    def _reset_rows(self, idx: np.ndarray) -> None:
+        """Start the campaign's next episodes (in row order) in rows ``idx``."""
+        k = int(np.asarray(idx).shape[0])
+        self._start(np.asarray(idx), self._next_episode + np.arange(k))
+        self._next_episode += k
+
+    def episode_of(self) -> np.ndarray:
+        """(N,) index of the episode each row runs (or last ran)."""
+        return self.noise.episode.copy()
 
     def close(self) -> None:
         self.noise.close()
@@ -361,11 +403,15 @@ class RigidRecoveryWorld(LoopViews):
     def set_difficulty(self, difficulty: float) -> None:
         self.difficulty = float(np.clip(difficulty, 0.0, 1.0))
 
-    def reset(self, seed: int | None = None) -> np.ndarray:
+    def reset(self, seed: int | None = None, episodes: np.ndarray | None = None) -> np.ndarray:
+        """Reset every row (see :meth:`TerminalRecoverySim.reset <skydock.sim.terminal.TerminalRecoverySim.reset>`)."""
         if seed is not None:
-            self.seed(seed)
+            self.seed(seed, episodes)
         else:
-            self._reset_rows(np.arange(self.n))
+            if episodes is None:
+                episodes = self._next_episode + np.arange(self.n)
+            self._next_episode = max(self._next_episode, int(np.max(episodes)) + 1)
+            self._start(np.arange(self.n), np.asarray(episodes))
         return self.loop.obs.copy()
 
     @property
@@ -378,7 +424,8 @@ class RigidRecoveryWorld(LoopViews):
         """(N, 3) child landing-gear point in each pair's frame (true)."""
         return self._true_state()["p_C"]
 
-    def _reset_rows(self, idx: np.ndarray) -> None:
+    def _reset_state(self, idx: np.ndarray) -> None:
+        """The batched reset of rows ``idx`` (their episodes' streams already started and bound)."""
         k = idx.shape[0]
         if k == 0:
             return
@@ -573,9 +620,13 @@ class RigidRecoveryWorld(LoopViews):
         self.loop.obs = res.obs
         return res
 
-    def _advance(self, v_ref_C: np.ndarray) -> list[np.ndarray]:
-        """Physics up to the next control instant with the child tracking ``v_ref_C``; returns the sensor noise."""
-        w_gust, *sensor_noise = self.noise.take()
+    def _advance(self, v_ref_C: np.ndarray, blocks: list[np.ndarray] | None = None) -> list[np.ndarray]:
+        """Physics up to the next control instant with the child tracking ``v_ref_C``; returns the sensor noise.
+
+        ``blocks``: this step's noise (``self.noise.take()``) when the caller took it already.
+        """
+        w_gust, *noise = self.noise.take() if blocks is None else blocks
+        sensor_noise = noise[: len(noise) - self._n_extra_noise]
         f_gust_C = self.gust_C.step(w_gust[0])
         f_gust_M = self.gust_M.step(w_gust[1])
         self._physics(v_ref_C, f_gust_C, f_gust_M, self._substeps())
