@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from skydock.errors import SkydockError
+from skydock.progress import plural
 from skydock.runio import _clean, _default, make_run_dir, write_bytes_atomic, write_json_atomic
 
 MANIFEST = "campaign.json"
@@ -148,8 +149,9 @@ class CampaignState:
                 )
             if not resume:
                 raise SkydockError(
-                    f"output folder {out} holds a partial run of this campaign ({len(old.get('done', {}))} units "
-                    "done); continue it with --resume, or start over with --force"
+                    f"output folder {out} holds a partial run of this campaign "
+                    f"({plural(len(old.get('done', {})), 'completed shard')}); continue it with --resume, or start "
+                    "over with --force"
                 )
             self.done = {str(k): str(v) for k, v in dict(old.get("done", {})).items()}
             self.done = {k: v for k, v in self.done.items() if (self._shard_dir() / v).is_file()}
