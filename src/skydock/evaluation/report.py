@@ -434,7 +434,9 @@ def plot_training_reward(
         dd = np.where(np.isfinite(d), d, 1.0)
         scatter = ax.scatter(x[ok], y[ok], c=dd[ok], cmap=cmap, norm=norm, s=22, zorder=3, edgecolors="none")
         if not ok.any():
-            ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center")
+            why = "no training episode ended in these updates" if key == "train_success_rate" else "no rows"
+            ax.text(0.5, 0.5, f"no data: {why}", transform=ax.transAxes, ha="center")
+            ax.set_yticks([])
         ax.set_xlabel("PPO transitions")
         if np.isfinite(x).any():
             ax.set_xlim(0.0, 1.03 * float(np.nanmax(x)))
