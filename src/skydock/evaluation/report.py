@@ -227,11 +227,11 @@ def plot_heldout_comparison(
             capsize=6,
             lw=1.2,
         )
-        ax.annotate(f"{100 * rate:.2f} %", (i, 100 * rate), xytext=(9, 0), textcoords="offset points", ha="left",
-                    va="center", fontsize=9)  # fmt: skip
+        # the value right of the paper's dash (i +- 0.25), never on it
+        ax.annotate(f"{100 * rate:.2f} %", (i + 0.27, 100 * rate), ha="left", va="center", fontsize=9)
         for t in targets:
             if t.controller == name and t.metric == "success_rate" and t.value is not None:
-                (line,) = ax.plot([i - 0.35, i + 0.35], [100 * t.value] * 2, "k--", lw=1.2)
+                (line,) = ax.plot([i - 0.25, i + 0.25], [100 * t.value] * 2, "k--", lw=1.2)
                 paper_lines.append((line, f"{name} {100 * t.value:.2f} %"))
                 lows.append(100 * t.value)
     ax.set_xticks(range(len(names)), names)
