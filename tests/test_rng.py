@@ -139,3 +139,19 @@ def test_step_noise_of_an_episode_is_the_same_in_any_batch_row_and_thread_mode(t
         assert not np.array_equal(first[0], a[0][:, :1])
     finally:
         big.close()
+
+
+def test_step_noise_kernel_values_have_their_distributions() -> None:
+    """The per-step values (numba kernel, float32 arithmetic) of 2000 episodes x 50 steps."""
+    n = 2000
+    s = EpisodeStreams(
+        n, 3, 2, (), [NoiseBlock("a", "normal", (n, 3), 0), NoiseBlock("b", "uniform", (2, n), 1)], np.float64
+    )
+    s.start(np.arange(n), np.arange(n))
+    z, u = [], []
+    for _ in range(50):
+        a, b = s.take()
+        z.append(a.ravel())
+        u.append(b.ravel())
+    _check_normal(np.concatenate(z))
+    _check_uniform(np.concatenate(u))

@@ -259,30 +259,45 @@ class EpisodeStreams:
         self.episode = np.full(n, -1, dtype=np.int64)
         self.reset = {name: RowStream(n, seed, name, space) for name in reset_names}
         self.plan = list(plan)
-        names = list(dict.fromkeys(b.name + "/" + b.kind for b in self.plan))
-        self._stream_of = [names.index(b.name + "/" + b.kind) for b in self.plan]
+        # one stream per (block name, kind): the normal streams' word columns first, then the uniform ones
+        names = list(dict.fromkeys(f"{b.name}/{b.kind}" for b in self.plan if b.kind == "normal"))
+        names += list(dict.fromkeys(f"{b.name}/{b.kind}" for b in self.plan if b.kind != "normal"))
+        stream_of = [names.index(f"{b.name}/{b.kind}") for b in self.plan]
         self._bases = np.array([stream_key(seed, s, space) for s in names], dtype=np.uint64)
-        # values per row per step of each stream, and each block's offset in its stream
-        per = [0] * len(names)
-        self._offset = []
-        self._count = []
-        for b, s in zip(self.plan, self._stream_of):
-            m = int(np.prod(b.shape, dtype=np.int64)) // n
-            self._offset.append(per[s])
-            self._count.append(m)
-            per[s] += m
-        words = [(p + 1) // 2 for p in per]  # two float32 values per word
-        self._normal = np.array([n_.endswith("/normal") for n_ in names])
-        self._stream_words = words
-        col_stream = np.concatenate([np.full(w, s, dtype=np.int64) for s, w in enumerate(words)] or [np.zeros(0, int)])
-        col_local = np.concatenate([np.arange(w, dtype=np.int64) for w in words] or [np.zeros(0, int)])
-        self._col_stream, self._col_local = col_stream, col_local
-        self._col_width = np.array(words, dtype=np.int64)[col_stream] if words else np.zeros(0, np.int64)
+        per = [0] * len(names)  # values per row per step of each stream
+        offset = []  # each block's first value in its stream
+        for b, s in zip(self.plan, stream_of):
+            offset.append(per[s])
+            per[s] += int(np.prod(b.shape, dtype=np.int64)) // n
+        words = [(p + 1) // 2 for p in per]  # two values per 64-bit word
+        first_word = np.concatenate([[0], np.cumsum(words)]).astype(np.int64)
+        self._n_normal = int(sum(w for w, nm in zip(words, names) if nm.endswith("/normal")))
+        self._col_stream = np.repeat(np.arange(len(names), dtype=np.int64), words)
+        self._col_local = np.concatenate([np.arange(w, dtype=np.int64) for w in words] or [np.zeros(0, np.int64)])
+        self._col_width = np.asarray(words, dtype=np.int64)[self._col_stream]
+        # where each value goes: every block in its final C layout, one after the other in one flat buffer
+        J = int(first_word[-1])
+        self._base = np.full(2 * J, -1, dtype=np.int64)
+        self._stride = np.zeros(2 * J, dtype=np.int64)
+        self._segments: list[tuple[int, tuple[int, ...]]] = []
+        seg = 0
+        for b, s, off in zip(self.plan, stream_of, offset):
+            size = int(np.prod(b.shape, dtype=np.int64))
+            m = size // n
+            trailing = int(np.prod(b.shape[b.row_axis + 1 :], dtype=np.int64))
+            r = np.arange(m, dtype=np.int64)
+            v = 2 * first_word[s] + off + r  # value index: word 2j, 2j+1 of the stream's columns
+            self._base[v] = seg + (r // trailing) * n * trailing + r % trailing
+            self._stride[v] = trailing
+            self._segments.append((seg, b.shape))
+            seg += size
+        self._size = seg
         self.keys = np.zeros((n, len(names)), dtype=np.uint64)
         self.step = np.zeros(n, dtype=np.int64)  # next step of each row's episode
         self._dirty = np.zeros(n, dtype=bool)
+        self._rows = np.arange(n, dtype=np.int64)
         self._pool: ThreadPoolExecutor | None = ThreadPoolExecutor(1, "skydock-noise") if threaded else None
-        self._next: Future[list[np.ndarray]] | None = None
+        self._next: Future[np.ndarray] | None = None
 
     def __getitem__(self, name: str) -> RowStream:
         return self.reset[name]
@@ -305,44 +320,34 @@ class EpisodeStreams:
         for s in self.reset.values():
             s.bind(rows)
 
-    def _blocks(self, keys: np.ndarray, step: np.ndarray) -> list[np.ndarray]:
-        """The plan's blocks for rows with stream ``keys`` (k, S) at episode steps ``step`` (k,)."""
-        k = keys.shape[0]
-        ctr = step[:, None] * self._col_width + self._col_local
-        x = counter_words(keys[:, self._col_stream], ctr)
-        vals: list[np.ndarray] = []
-        c0 = 0
-        for s, w in enumerate(self._stream_words):
-            xs = x[:, c0 : c0 + w]
-            c0 += w
-            v = words_to_normal32(xs) if self._normal[s] else words_to_uniform32(xs)
-            vals.append(v.reshape(k, 2 * w))
-        out = []
-        for b, s, off, m in zip(self.plan, self._stream_of, self._offset, self._count):
-            rest = b.shape[: b.row_axis] + b.shape[b.row_axis + 1 :]
-            v = vals[s][:, off : off + m].reshape((k, *rest))
-            out.append(np.moveaxis(v, 0, b.row_axis).astype(self.dtype, order="C"))
+    def _fill(self, rows: np.ndarray, keys: np.ndarray, step: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Write the plan's values of ``rows`` (their stream ``keys`` at episode ``step``) into ``out``."""
+        from skydock._noise_kernel import fill_noise
+
+        fill_noise(
+            rows, keys, step, self._col_stream, self._col_local, self._col_width, self._n_normal,
+            self._base, self._stride, out,
+        )  # fmt: skip
         return out
 
+    def _compute(self, keys: np.ndarray, step: np.ndarray) -> np.ndarray:
+        return self._fill(self._rows, keys, step, np.empty(self._size, dtype=self.dtype))
+
     def take(self) -> list[np.ndarray]:
-        """This step's noise blocks for every row (plan order); advances every row by one step."""
+        """This step's noise blocks for every row (plan order, each C-contiguous); advances every row one step."""
         if self._next is not None:
-            blocks = self._next.result()
+            flat = self._next.result()
             self._next = None
             dirty = np.flatnonzero(self._dirty)
-            if dirty.size:
-                fix = self._blocks(self.keys[dirty], self.step[dirty])
-                for b, blk, f in zip(self.plan, blocks, fix):
-                    idx: list[Any] = [slice(None)] * blk.ndim
-                    idx[b.row_axis] = dirty
-                    blk[tuple(idx)] = f
+            if dirty.size:  # rows started since the prefetch: their episodes' own first steps
+                self._fill(dirty, self.keys, self.step, flat)
         else:
-            blocks = self._blocks(self.keys, self.step)
+            flat = self._compute(self.keys, self.step)
         self._dirty[:] = False
         self.step += 1
         if self._pool is not None:
-            self._next = self._pool.submit(self._blocks, self.keys.copy(), self.step.copy())
-        return blocks
+            self._next = self._pool.submit(self._compute, self.keys.copy(), self.step.copy())
+        return [flat[seg : seg + int(np.prod(shape))].reshape(shape) for seg, shape in self._segments]
 
     def close(self) -> None:
         if self._pool is not None:
