@@ -325,6 +325,7 @@ def test_summarize_trace() -> None:
 
 def result(trial: int, success: bool, **kw) -> MissionResult:
     log = {
+        "mission_success": success,
         "airborne_deployment": True,
         "redocking": success,
         "recovered_stack_descent": success,
@@ -352,6 +353,17 @@ def result(trial: int, success: bool, **kw) -> MissionResult:
     return MissionResult(**base)
 
 
+def test_aggregate_flags_an_attempt_disagreement_when_the_outcomes_agree() -> None:
+    """A retried mission whose logs and supervisor agree on the end state but not on an attempt is flagged."""
+    results = [result(i, True) for i in range(3)]
+    results[1].log["attempt_agreement"] = {"disagreements": ["touchdown 1: logs say aborted, supervisor confirmed"]}
+    agg = aggregate(results, "translating")
+    assert agg["log_vs_supervisor_disagreements"] == [1]
+    assert agg["log_vs_supervisor_disagreement_reasons"] == {
+        "1": ["touchdown 1: logs say aborted, supervisor confirmed"]
+    }
+
+
 def test_aggregate_counts_and_wilson_interval() -> None:
     results = [result(i, True) for i in range(5)]
     results += [
@@ -376,6 +388,7 @@ def test_aggregate_counts_and_wilson_interval() -> None:
     assert agg["aborts_by_reason"] == {NOT_CONFIRMED: 3, "other": 1}
     assert agg["link_holds"] == 1
     assert agg["log_vs_supervisor_disagreements"] == [2]
+    assert list(agg["log_vs_supervisor_disagreement_reasons"]) == ["2"]
     assert agg["invariant_violations"] == ["trial 3: something"] and agg["invariants_ok"] is False
     assert agg["paper"]["successful"] == "7/7"
 

@@ -377,7 +377,11 @@ def aggregate(results: list[MissionResult], scenario: str) -> dict[str, Any]:
     aborts: Counter[str] = Counter()
     for r in results:
         aborts.update(r.aborts)
-    disagree = [r.trial for r in results if r.success != r.supervisor_success]
+    from skydock.mission.ulog_export import supervisor_disagreements
+
+    # Per attempt (touchdowns and their outcomes against the supervisor's VERIFY entries), not only the end state.
+    reasons = {r.trial: supervisor_disagreements(r.log, r.supervisor_success) for r in results}
+    disagree = [trial for trial, why in reasons.items() if why]
     violations = [v for r in results for v in r.violations]
     return {
         "scenario": scenario,
@@ -392,6 +396,7 @@ def aggregate(results: list[MissionResult], scenario: str) -> dict[str, Any]:
         "aborts_by_reason": dict(aborts),
         "link_holds": sum(r.link_holds for r in results),
         "log_vs_supervisor_disagreements": disagree,
+        "log_vs_supervisor_disagreement_reasons": {str(k): v for k, v in reasons.items() if v},
         "invariant_violations": violations,
         "invariants_ok": not violations,
         "paper": PAPER_OUTDOOR.get(scenario, {}),
@@ -460,7 +465,7 @@ def write_report(path: Path, agg: dict[str, Any], results: list[MissionResult], 
         f"* aborted attempts by the paper's failure classes (same labelling as held-out episodes): "
         f"{_class_line(agg.get('aborted_attempt_classes', {}))}",
         f"* link-loss holds: {agg['link_holds']}",
-        f"* log-derived vs supervisor outcome disagreements: {agg['log_vs_supervisor_disagreements'] or 'none'}",
+        f"* log-derived vs supervisor disagreements (end state and per attempt): {agg['log_vs_supervisor_disagreements'] or 'none'}",
         "",
     ]
     failed = [r for r in results if not r.success]
