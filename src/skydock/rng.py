@@ -279,7 +279,7 @@ class EpisodeStreams:
         J = int(first_word[-1])
         self._base = np.full(2 * J, -1, dtype=np.int64)
         self._stride = np.zeros(2 * J, dtype=np.int64)
-        self._segments: list[tuple[int, tuple[int, ...]]] = []
+        self._segments: list[tuple[int, int, tuple[int, ...]]] = []
         seg = 0
         for b, s, off in zip(self.plan, stream_of, offset):
             size = int(np.prod(b.shape, dtype=np.int64))
@@ -289,7 +289,7 @@ class EpisodeStreams:
             v = 2 * first_word[s] + off + r  # value index: word 2j, 2j+1 of the stream's columns
             self._base[v] = seg + (r // trailing) * n * trailing + r % trailing
             self._stride[v] = trailing
-            self._segments.append((seg, b.shape))
+            self._segments.append((seg, seg + size, b.shape))
             seg += size
         self._size = seg
         self.keys = np.zeros((n, len(names)), dtype=np.uint64)
@@ -347,7 +347,7 @@ class EpisodeStreams:
         self.step += 1
         if self._pool is not None:
             self._next = self._pool.submit(self._compute, self.keys.copy(), self.step.copy())
-        return [flat[seg : seg + int(np.prod(shape))].reshape(shape) for seg, shape in self._segments]
+        return [flat[a:b].reshape(shape) for a, b, shape in self._segments]
 
     def close(self) -> None:
         if self._pool is not None:
