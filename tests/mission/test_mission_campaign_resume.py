@@ -117,8 +117,9 @@ def test_killed_mission_campaign_resumes_to_the_same_bytes_and_force_leaves_no_s
         env=_env(),
     )
     assert r.returncode == 0, r.stderr
-    s = json.loads((summ / "metrics.json").read_text())
-    assert s["trials"] == 2 == json.loads((big / "metrics.json").read_text())["trials"]
+    s = json.loads((summ / "summary.json").read_text())
+    counted = sum(len(c["trials"]) for c in s["conditions"])
+    assert counted == 2 == json.loads((big / "metrics.json").read_text())["trials"]
 
 
 @pytest.mark.slow
