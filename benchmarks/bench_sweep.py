@@ -73,7 +73,10 @@ def main() -> None:
     total = time.perf_counter() - t0
     points = len(sweep_points(grid))
     episodes = points * len(kinds) * args.episodes
-    slowest = max(m["points"], key=lambda r: r["wall_s"])
+    timing = m["timing"]  # wall-clock times live in timing.json, not in the campaign's metrics
+    point_wall = [w if w is not None else float("nan") for w in timing["points_wall_s"]]
+    k_slow = max(range(len(point_wall)), key=lambda i: point_wall[i])
+    slowest = {**m["points"][k_slow], "wall_s": point_wall[k_slow]}
     report = {
         "benchmark": "sweep_default_grid",
         "machine": machine_info(),
@@ -85,7 +88,7 @@ def main() -> None:
         "episodes_per_point_and_controller": args.episodes,
         "episodes": episodes,
         "grid_validation_s": round(t_grid, 3),
-        "simulation_s": round(m["sweep_wall_s"], 3),
+        "simulation_s": round(timing["sweep_wall_s"], 3),
         "wall_s": round(total, 3),
         "episodes_per_s": round(episodes / total, 1),
         "slowest_point": {"param": slowest["param"], "value": slowest["label"], "wall_s": round(slowest["wall_s"], 3)},
