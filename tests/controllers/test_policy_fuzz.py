@@ -63,9 +63,22 @@ def _arrays(blob: bytes) -> dict[str, np.ndarray]:
         return {k: z[k] for k in z.files}
 
 
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed entry time: np.savez and ZipFile.writestr stamp the wall clock
+
+
+def _entry(name: str, compressed: bool = False) -> zipfile.ZipInfo:
+    info = zipfile.ZipInfo(name, date_time=ZIP_TIME)
+    info.compress_type = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
+    return info
+
+
 def _npz(arrays: dict[str, np.ndarray], compressed: bool = False) -> bytes:
+    """The bytes of an .npz archive of ``arrays`` (what np.savez writes), independent of the time of day."""
     buf = io.BytesIO()
-    (np.savez_compressed if compressed else np.savez)(buf, **arrays)  # type: ignore[operator]
+    with zipfile.ZipFile(buf, "w") as zf:
+        for key, arr in arrays.items():
+            with zf.open(_entry(f"{key}.npy", compressed), "w") as fh:
+                np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
     return buf.getvalue()
 
 
@@ -145,7 +158,7 @@ def m_payload(rng: np.random.Generator, blob: bytes) -> tuple[str, bytes]:
                 for _ in range(n):
                     raw[min(int(rng.integers(lo, hi)), len(raw) - 1)] ^= int(rng.integers(1, 256))
                 what = f"{n} byte flips in the {region} of {info.filename} (CRC rewritten)"
-            dst.writestr(info.filename, bytes(raw))
+            dst.writestr(_entry(info.filename), bytes(raw))
     return what, out.getvalue()
 
 
@@ -224,7 +237,7 @@ def m_member(rng: np.random.Generator, blob: bytes) -> tuple[str, bytes]:
         buf = io.BytesIO(blob)
         with warnings.catch_warnings(), zipfile.ZipFile(buf, "a") as zf:
             warnings.simplefilter("ignore")  # zipfile warns about the duplicate name
-            zf.writestr(f"{key}.npy", b"\x93NUMPY garbage")
+            zf.writestr(_entry(f"{key}.npy"), b"\x93NUMPY garbage")
         return f"member {key} duplicated with garbage", buf.getvalue()
     packed = bytearray(_npz(arrays, compressed=True))
     for _ in range(int(rng.integers(1, 6))):
