@@ -134,3 +134,20 @@ def test_check_common_episodes_detects_mismatch() -> None:
         check_common_episodes({"a": a, "b": b})
     with pytest.raises(RuntimeError, match="no outcome"):
         check_common_episodes({"a": {**a, "outcome": np.array([0, 1])}})
+
+
+def test_rigid_world_episodes_do_not_depend_on_campaign_size_or_batch() -> None:
+    """MuJoCo episodes run in whole shards with fresh worlds: the same episode in any campaign and batch."""
+    from skydock.config import load_config
+
+    cfg = load_config(None, ["rigid_world.shard_pairs=3", "episode.time_limit_s=3"])
+    teacher = TeacherController(cfg.autonomy)
+    small = evaluate_controllers([teacher], cfg, episodes=4, seed=3, batch=10, world="rigid")["teacher"]
+    large = evaluate_controllers([teacher], cfg, episodes=8, seed=3, batch=3, world="rigid")["teacher"]
+    assert len(small.columns["outcome"]) == 4 and len(large.columns["outcome"]) == 8
+    for key, col in small.columns.items():
+        if key in ("batch", "row"):
+            continue
+        np.testing.assert_array_equal(col, large.columns[key][:4], err_msg=key)
+    # the padded episodes do not leak into the results
+    assert list(small.columns["episode"]) == [0, 1, 2, 3]

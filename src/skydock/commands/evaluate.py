@@ -432,9 +432,8 @@ def register(sub: Any) -> None:
         "--batch",
         type=config_int_from("evaluation.episodes", 1),
         default=DEFAULT_BATCH,
-        help="episodes simulated at once, a memory/speed trade-off: in the terminal world results do not "
-        "depend on it; in the rigid world the MuJoCo shard layout still changes trajectories unless "
-        "rigid_world.shard_pairs=1 (about 6x slower; docs/runs.md) "
+        help="episodes simulated at once, a memory/speed trade-off only: results do not "
+        "depend on it (rigid world: rounded up to whole MuJoCo shards, docs/runs.md) "
         "(default %(default)s)",
     )
     p.add_argument(

@@ -192,9 +192,16 @@ def evaluate_controllers(
     """
     cfg = cfg if cfg is not None else SkydockConfig()
     ctrl = _as_mapping(controllers)
-    sizes = batch_sizes(int(episodes), int(batch))
+    run_episodes, run_batch = int(episodes), int(batch)
+    if world == "rigid":
+        # Whole MuJoCo shards: episode e always shares its model with episodes P*(e // P) ... +P-1 in
+        # the same slot, whatever the campaign size or batch (the extra episodes are run and dropped).
+        per = max(1, int(cfg.rigid_world.shard_pairs))
+        run_episodes = -(-run_episodes // per) * per
+        run_batch = -(-run_batch // per) * per
+    sizes = batch_sizes(run_episodes, run_batch)
     firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int).tolist()
-    n_trace = max(0, min(int(trace_episodes), sizes[0]))
+    n_trace = max(0, min(int(trace_episodes), sizes[0], int(episodes)))
     max_steps = math.ceil(cfg.episode.time_limit_s / cfg.timing.control_dt_s - 1e-9)
     sims: dict[int, TerminalRecoverySim] = {}
     tables: dict[str, EpisodeTable] = {}
@@ -225,7 +232,9 @@ def evaluate_controllers(
                     t0 = time.perf_counter()
                     sim = sims.get(rows)
                     if sim is None:
-                        sim = sims[rows] = make_world(world, rows, cfg, seed, seed_space, difficulty, auto_reset=False)
+                        sim = make_world(world, rows, cfg, seed, seed_space, difficulty, auto_reset=False)
+                        if world != "rigid":  # a MuJoCo world keeps solver state across resets: a fresh one per unit
+                            sims[rows] = sim
                     if bar is not None:
                         bar.set_postfix_str(name)
                     cols, tr = _run_batch(sim, seed, first, controller, n_trace if b == 0 else 0, bar)
@@ -240,7 +249,7 @@ def evaluate_controllers(
                 if b == 0:
                     traces = tr if n_trace else {}
             keys = list(dict.fromkeys(k for p in parts for k in p))
-            columns = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+            columns = {k: np.concatenate([p[k] for p in parts])[: int(episodes)] for k in keys}
             columns["outcome"] = columns["outcome"].astype(np.int64)
             columns["episode"] = np.arange(int(episodes), dtype=np.int64)
             columns["unsafe_contact"] = unsafe_contact_flags(columns).astype(np.float64)

@@ -229,10 +229,16 @@ class RigidRecoveryWorld(LoopViews):
         return {}
 
     def _grid_origin(self) -> np.ndarray:
-        """(N, 3) origin of each pair's frame in the model (where its carrier starts)."""
+        """(N, 3) origin of each pair's frame in its model (where its carrier starts).
+
+        The cell depends on the pair's slot in its shard (row % shard_pairs) only, never on the
+        number of pairs, so an episode stepped in the same slot sits at the same coordinates in a
+        world of any size (what makes rigid-world episodes batch-invariant, ``docs/runs.md``).
+        """
         n = self.n
-        side = int(np.ceil(np.sqrt(n)))
-        i = np.arange(n)
+        per = max(1, self._shard_pairs())
+        side = int(np.ceil(np.sqrt(per)))
+        i = np.arange(n) % per
         s = self.world.spacing_m
         return np.stack([s * (i % side), s * (i // side), np.full(n, self.world.altitude_m)], axis=1)
 
@@ -320,6 +326,14 @@ class RigidRecoveryWorld(LoopViews):
 
     def _shards_of(self, rows: np.ndarray) -> list[Shard]:
         return [self.shards[s] for s in np.unique(self.shard_of[rows])]
+
+    def _clear_warmstart(self, rows: np.ndarray) -> None:
+        """Zero the solver's warm start of the DOFs of ``rows`` (12 per pair), so a new episode does not
+        start from the accelerations of whatever episode its row ran before (batch invariance)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        for sh in self._shards_of(rows):
+            local = rows[self.shard_of[rows] == sh.index] - sh.rows.start
+            sh.data.qacc_warmstart[(12 * local[:, None] + np.arange(12)).ravel()] = 0.0
 
     def _forward(self, rows: np.ndarray) -> None:
         """``mj_forward`` of the shards holding ``rows`` after the world state changed."""
@@ -456,6 +470,7 @@ class RigidRecoveryWorld(LoopViews):
         self.set_carrier_oscillation(idx, sc.tilt_amp_rad, sc.tilt_freq_hz, sc.tilt_phase_rad)
         self.gust_C.reset(idx, sc.gust_sigma_n, sc.gust_w0_child)
         self.gust_M.reset(idx, sc.gust_sigma_n, sc.gust_w0_carrier)
+        self._clear_warmstart(idx)
         self._forward(idx)
         st = self._true_state()
         self.loop.reset_rows(idx, st["p_C"][idx], st["v_C"][idx], st["p_M"][idx], st["v_M"][idx], st["tilt"][idx])
