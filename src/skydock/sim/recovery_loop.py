@@ -214,6 +214,35 @@ def sample_scenarios(rng: Any, k: int, cfg: SkydockConfig, difficulty: float) ->
     )
 
 
+class EpisodeRows:
+    """Which campaign episode each row of a world runs, shared by every world.
+
+    A world provides ``noise`` (its per-episode streams), ``_next_episode`` (the next unused
+    index) and ``_reset_state(rows)`` (its batched reset of those rows).
+    """
+
+    noise: Any
+    _next_episode: int
+
+    def _reset_state(self, rows: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _start(self, rows: np.ndarray, episodes: np.ndarray) -> None:
+        """Begin episodes ``episodes`` in ``rows``: their streams from the start, then the batched reset."""
+        self.noise.start(rows, episodes)
+        self._reset_state(rows)
+
+    def _reset_rows(self, idx: np.ndarray) -> None:
+        """Start the campaign's next episodes (in row order) in rows ``idx``."""
+        k = int(np.asarray(idx).shape[0])
+        self._start(np.asarray(idx), self._next_episode + np.arange(k))
+        self._next_episode += k
+
+    def episode_of(self) -> np.ndarray:
+        """(N,) index of the episode each row runs (or last ran)."""
+        return self.noise.episode.copy()
+
+
 class LoopViews:
     """Read-only views of a world's :class:`RecoveryLoop` (``self.loop``), shared by every world."""
 

@@ -35,6 +35,7 @@ from skydock.sim.recovery_loop import (
     EPISODE_FIELDS,
     REWARD_TERMS,
     SENSOR_COMPONENTS,
+    EpisodeRows,
     LoopViews,
     RecoveryLoop,
     StepResult,
@@ -49,7 +50,7 @@ __all__ = ["EPISODE_FIELDS", "REWARD_TERMS", "StepResult", "TerminalRecoverySim"
 COMPONENTS = (*SENSOR_COMPONENTS, "gust", "carrier")
 
 
-class TerminalRecoverySim(LoopViews):
+class TerminalRecoverySim(LoopViews, EpisodeRows):
     """N terminal-recovery environments stepped together.
 
     ``auto_reset``: rows that end are reset in the same step (their last observation is
@@ -134,21 +135,6 @@ class TerminalRecoverySim(LoopViews):
         self.loop.attach_streams(self.noise)
         self._next_episode = int(eps.max()) + 1 if eps.size else 0
         self._start(np.arange(n), eps)
-
-    def _start(self, rows: np.ndarray, episodes: np.ndarray) -> None:
-        """Begin episodes ``episodes`` in ``rows``: their streams from the start, then the batched reset."""
-        self.noise.start(rows, episodes)
-        self._reset_state(rows)
-
-    def _reset_rows(self, idx: np.ndarray) -> None:
-        """Start the campaign's next episodes (in row order) in rows ``idx``."""
-        k = int(np.asarray(idx).shape[0])
-        self._start(np.asarray(idx), self._next_episode + np.arange(k))
-        self._next_episode += k
-
-    def episode_of(self) -> np.ndarray:
-        """(N,) index of the episode each row runs (or last ran)."""
-        return self.noise.episode.copy()
 
     def close(self) -> None:
         """Stop the noise worker thread (also done at interpreter exit)."""

@@ -53,6 +53,7 @@ from skydock.errors import ConfigError
 from skydock.rng import SEED_SPACE_TRAIN, EpisodeStreams, NoiseBlock
 from skydock.sim.recovery_loop import (
     SENSOR_COMPONENTS,
+    EpisodeRows,
     LoopViews,
     RecoveryLoop,
     StepResult,
@@ -121,7 +122,7 @@ class Shard:
         return sum(int(self.data.warning[w].number) for w in _RESET_WARNINGS)
 
 
-class RigidRecoveryWorld(LoopViews):
+class RigidRecoveryWorld(LoopViews, EpisodeRows):
     """Batched terminal recovery in MuJoCo; same interface as :class:`TerminalRecoverySim`.
 
     ``qpos`` (N, 2, 7), ``qvel`` (N, 2, 6) and ``qfrc`` (N, 2, 6) are the pairs' free-joint
@@ -391,21 +392,6 @@ class RigidRecoveryWorld(LoopViews):
     def _extra_reset_streams(self) -> tuple[str, ...]:
         """Reset streams of a derived world."""
         return ()
-
-    def _start(self, rows: np.ndarray, episodes: np.ndarray) -> None:
-        """Begin episodes ``episodes`` in ``rows``: their streams from the start, then the batched reset."""
-        self.noise.start(rows, episodes)
-        self._reset_state(rows)
-
-    def _reset_rows(self, idx: np.ndarray) -> None:
-        """Start the campaign's next episodes (in row order) in rows ``idx``."""
-        k = int(np.asarray(idx).shape[0])
-        self._start(np.asarray(idx), self._next_episode + np.arange(k))
-        self._next_episode += k
-
-    def episode_of(self) -> np.ndarray:
-        """(N,) index of the episode each row runs (or last ran)."""
-        return self.noise.episode.copy()
 
     def close(self) -> None:
         self.noise.close()
