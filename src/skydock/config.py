@@ -41,8 +41,11 @@ from skydock.mission.config import MissionConfig
 from skydock.sim.rigid.config import RigidConfig
 from skydock.sim.rigid.world_config import RigidWorldConfig
 from skydock.vehicles_config import VehiclesConfig
+from skydock.vision_config import VisionConfig
 
 T = TypeVar("T")
+
+MARKER_MODELS: tuple[str, ...] = ("paper", "fitted", "rendered")
 
 
 # --------------------------------------------------------------------------- timing
@@ -211,6 +214,21 @@ class MarkerConfig:
         hi=2.0,
         doc="Camera's optical centre above the child's landing-gear reference point, along the body z axis "
         "(mounted under the body): the detection cone starts there, not at the feet.",
+    )
+    model: str = param(
+        "paper",
+        unit="-",
+        choices=MARKER_MODELS,
+        doc="Where marker measurements come from: paper (this statistical model with the paper's constants), "
+        "fitted (the same model with the dropout, noise and bias fitted by skydock vision characterize, read "
+        "from fitted_file), rendered (camera frames rendered from the simulated poses and read by the real "
+        "detector, rigid world only; see docs/vision.md).",
+    )
+    fitted_file: str = param(
+        "",
+        unit="-",
+        doc="Fitted marker model (JSON from skydock vision characterize) for model = fitted; empty: the shipped "
+        "fit for vision.fiducial.family.",
     )
 
 
@@ -1035,6 +1053,7 @@ class SkydockConfig:
     rigid: RigidConfig = section(RigidConfig)
     rigid_world: RigidWorldConfig = section(RigidWorldConfig)
     mission: MissionConfig = section(MissionConfig)
+    vision: VisionConfig = section(VisionConfig)
 
     def __post_init__(self) -> None:
         validate_section(self.vehicles, "vehicles.")  # the source of the derived leaves, checked first
