@@ -471,3 +471,135 @@ def test_camera_height_moves_the_cone_apex_up_the_body_axis() -> None:
     apex = -0.12 * axis[0]
     target = apex + 2.0 * axis[0]  # on the optical axis, 2 m from the camera
     assert marker_in_view(target[None, :], cfg, axis)[0]
+
+
+# ----------------------------------------------------------------------------- fitted model
+
+
+def _fitted_cfg(**changes: float | int | str) -> MarkerConfig:
+    return dataclasses.replace(MarkerConfig(), model="fitted", **changes)  # type: ignore[arg-type]
+
+
+def _run(det: MarkerDetector, truth: np.ndarray, steps: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Step a reset detector ``steps`` times at a fixed truth with caller-drawn w, u; (valid, e_xy) per step."""
+    g = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        w = g.standard_normal((det.slots + 1, det.n, 2))
+        u = g.random((det.slots, det.n))
+        r = det.step(truth, None, w, u)
+        out.append((r.valid.copy(), r.e_xy_m.copy()))
+    return out
+
+
+def test_fitted_constant_model_reproduces_the_paper_statistics() -> None:
+    """A fit with constant p_detect = 0.85 and sigma = 1.5 cm is the paper's model (0.15 dropout, 1.5 cm noise).
+
+    Same seeds, same draws: the same frames are delivered with the same values (up to rounding); and the
+    statistics are the paper's constants (binomial / std tolerances, spreads and bias walk off).
+    """
+    from skydock.sensors.marker_fit import constant_model
+
+    n, steps = 4_000, 16
+    truth = below(n)
+    truth[:, :2] = 0.3
+    paper = MarkerDetector(n, MarkerConfig(), DT, np.random.default_rng(8))
+    fitted = MarkerDetector(n, _fitted_cfg(), DT, np.random.default_rng(8), fitted=constant_model(0.85, 0.015))
+    for det in (paper, fitted):
+        det.reset(np.arange(n), truth)
+    a, b = _run(paper, truth, steps, 9), _run(fitted, truth, steps, 9)
+    same = sum(int(np.sum(va == vb)) for (va, _), (vb, _) in zip(a, b, strict=True))
+    assert same >= 0.9999 * n * steps
+    for (va, ea), (vb, eb) in zip(a, b, strict=True):
+        both = va & vb
+        np.testing.assert_allclose(ea[both], eb[both], atol=1e-12)
+
+    quiet = dict(dropout_prob_spread=0.0, noise_sigma_spread=0.0, bias_walk_sigma_m_s=0.0, camera_height_m=0.0)
+    cfg = _fitted_cfg(frame_rate_min_hz=1.0 / DT, frame_rate_max_hz=1.0 / DT, **quiet)
+    det = MarkerDetector(n, cfg, DT, np.random.default_rng(10), fitted=constant_model(0.85, 0.015))
+    det.reset(np.arange(n), truth)
+    due = delivered = 0
+    errs = []
+    for k, (valid, e_xy) in enumerate(_run(det, truth, steps, 11)):
+        mask = k >= det.latency_steps
+        due += int(mask.sum())
+        delivered += int(valid[mask].sum())
+        errs.append(e_xy[valid] - 0.3)
+    assert abs((due - delivered) / due - 0.15) < prop_tol(0.15, due)
+    err = np.concatenate(errs)
+    for axis in (0, 1):
+        assert abs(err[:, axis].std() - 0.015) < std_tol(0.015, err.shape[0])
+
+
+def _size_dependent_model() -> object:
+    """A fit whose p_detect rises with the marker's apparent size only: logit = -14 + 2.8 log2(size_px)."""
+    from skydock.sensors.marker_fit import FEATURES, constant_model
+
+    m = constant_model(0.5, 0.01)
+    coef = np.zeros(len(FEATURES) + 1)
+    coef[0], coef[1 + FEATURES.index("log2_size_px")] = -14.0, 2.8
+    return dataclasses.replace(m, coef=coef)
+
+
+def test_fitted_dropout_depends_on_height_in_a_rollout() -> None:
+    """A child descending from 3.5 m to 0.5 m above the marker: the delivered fraction follows p_detect(height).
+
+    Expected values computed by hand: size_px = 0.4 * 227.7 / d, p = 1 / (1 + exp(14 - 2.8 log2 size_px))
+    (about 0.33 at 3.4 m, 0.985 at 1.0 m); camera at the control rate, no latency, no spread.
+    """
+    n, steps = 3_000, 60
+    quiet = dict(dropout_prob_spread=0.0, noise_sigma_spread=0.0, bias_walk_sigma_m_s=0.0, camera_height_m=0.0)
+    cfg = _fitted_cfg(
+        frame_rate_min_hz=1.0 / DT, frame_rate_max_hz=1.0 / DT, latency_min_steps=0, latency_max_steps=0, **quiet
+    )
+    det = MarkerDetector(n, cfg, DT, np.random.default_rng(12), fitted=_size_dependent_model())  # type: ignore[arg-type]
+    heights = np.linspace(3.5, 0.5, steps + 1)
+    det.reset(np.arange(n), below(n, heights[0]))
+    frac = np.zeros(steps)
+    for k in range(steps):
+        frac[k] = det.step(below(n, heights[k + 1])).valid.mean()
+    for k in (1, steps // 2, steps - 6):
+        d = heights[k + 1]
+        p = 1.0 / (1.0 + math.exp(14.0 - 2.8 * math.log2(0.4 * 227.7 / d)))
+        assert abs(frac[k] - p) < prop_tol(p, n), (d, frac[k], p)
+    assert frac[:10].mean() < 0.5 and frac[-10:].mean() > 0.95
+
+
+def test_fitted_noise_grows_with_distance_and_adds_the_bias() -> None:
+    """sigma(d) = 2 mm + 5 mm/m d and a constant bias (4 mm, -3 mm): measured at 1 m and 3 m."""
+    from skydock.sensors.marker_fit import constant_model
+
+    n, steps = 4_000, 12
+    quiet = dict(dropout_prob_spread=0.0, noise_sigma_spread=0.0, bias_walk_sigma_m_s=0.0, camera_height_m=0.0)
+    cfg = _fitted_cfg(frame_rate_min_hz=1.0 / DT, frame_rate_max_hz=1.0 / DT, **quiet)
+    fit = dataclasses.replace(constant_model(0.99, 0.002, bias_xy_m=(0.004, -0.003)), noise_b_m_per_m=0.005)
+    for h in (1.0, 3.0):
+        det = MarkerDetector(n, cfg, DT, np.random.default_rng(13), fitted=fit)
+        det.reset(np.arange(n), below(n, h))
+        err = np.concatenate([e[v] for v, e in _run(det, below(n, h), steps, 14)])
+        sigma = 0.002 + 0.005 * h
+        m = err.shape[0]
+        for axis, bias in ((0, 0.004), (1, -0.003)):
+            assert abs(err[:, axis].std() - sigma) < std_tol(sigma, m)
+            assert abs(err[:, axis].mean() - bias) < Z * sigma / math.sqrt(m)
+
+
+def test_fitted_model_missing_file_is_one_line_naming_it(tmp_path: object) -> None:
+    from skydock.errors import SkydockError
+
+    path = f"{tmp_path}/no_such_fit.json"
+    with pytest.raises(SkydockError, match=r"no_such_fit\.json") as info:
+        MarkerDetector(4, _fitted_cfg(fitted_file=path), DT, np.random.default_rng(0))
+    assert "\n" not in str(info.value)
+
+
+def test_fitted_model_corrupt_file_is_one_line_naming_it(tmp_path: object) -> None:
+    from pathlib import Path
+
+    from skydock.errors import SkydockError
+
+    path = Path(f"{tmp_path}/broken_fit.json")
+    path.write_text('{"kind": "skydock.marker_fit", "version": 1, "family": "qr"')
+    with pytest.raises(SkydockError, match=r"broken_fit\.json") as info:
+        MarkerDetector(4, _fitted_cfg(fitted_file=str(path)), DT, np.random.default_rng(0))
+    assert "\n" not in str(info.value)

@@ -22,6 +22,14 @@ Model (paper, "Simulation environment and sensor models" and "Mother-child hardw
 
 With latency L steps, the frames available at control step k are exactly those captured
 during control interval k - L, so a ring buffer holds, per interval, its newest valid frame.
+
+``sensors.marker.model = "fitted"`` keeps all of this (frame clock, latency, cone, bias walk,
+the per-episode spreads and the random numbers drawn) and replaces the constant dropout and
+noise by the detector's fit (:mod:`skydock.sensors.marker_fit`): a frame is dropped where
+``u >= 1 - p_detect(geometry) + offset`` fails, with the episode's dropout offset
+``dropout_prob_spread (2 u - 1)``, and its noise std is ``sigma(distance)`` times the episode's
+factor, plus the fit's constant bias. The geometry is the camera-to-marker vector of the frame and
+the relative velocity of the interval ((e_k - e_{k-1}) / dt, for the motion blur).
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import numpy as np
 
 from skydock.config import MarkerConfig
 from skydock.rng import RandomSource
+from skydock.sensors.marker_fit import FittedMarkerModel, load_fitted_model
 
 DOWN_W = np.array([0.0, 0.0, -1.0])
 
@@ -83,10 +92,26 @@ class MarkerDetector:
     Per-step random numbers (drawn by the caller or from ``rng``): ``w`` (M + 1, N, 2)
     standard normals (the noise of the M frame slots of the interval, then the bias walk) and
     ``u`` (M, N) uniforms (dropout per frame slot), with M = :func:`frames_per_interval`.
+
+    With ``cfg.model == "fitted"`` the detection probability and noise come from ``fitted``, or
+    when it is None from ``cfg.fitted_file``, or when that is empty from the shipped fit of
+    ``family`` (``vision.fiducial.family``).
     """
 
-    def __init__(self, n: int, cfg: MarkerConfig, dt_s: float, rng: RandomSource, dtype: Any = np.float64) -> None:
+    def __init__(
+        self,
+        n: int,
+        cfg: MarkerConfig,
+        dt_s: float,
+        rng: RandomSource,
+        dtype: Any = np.float64,
+        fitted: FittedMarkerModel | None = None,
+        family: str = "qr",
+    ) -> None:
         self.cfg = cfg
+        self.fitted: FittedMarkerModel | None = None
+        if cfg.model == "fitted":
+            self.fitted = fitted if fitted is not None else load_fitted_model(cfg.fitted_file, family)
         self.rng = rng
         self.dtype = dtype
         self.n = n
@@ -101,6 +126,8 @@ class MarkerDetector:
         self.frame_phase_s = np.zeros(n)
         self.dropout_prob = np.full(n, cfg.dropout_prob, dtype=dtype)
         self.noise_sigma_m = np.full(n, cfg.noise_sigma_m, dtype=dtype)
+        self.dropout_offset = np.zeros(n)  # fitted model: the episode's shift of 1 - p_detect
+        self.noise_scale = np.ones(n)  # fitted model: the episode's factor on sigma(distance)
         self.bias_m = np.zeros((n, 2), dtype=dtype)
         self.steps_since_reset = np.zeros(n, dtype=np.int64)
         self._e_prev = np.zeros((n, 3), dtype=dtype)
@@ -122,6 +149,9 @@ class MarkerDetector:
         p = c.dropout_prob + c.dropout_prob_spread * (2.0 * u[:, 2] - 1.0)
         self.dropout_prob[idx] = np.clip(p, 0.0, 1.0)
         self.noise_sigma_m[idx] = c.noise_sigma_m * (1.0 + c.noise_sigma_spread * (2.0 * u[:, 3] - 1.0))
+        if self.fitted is not None:
+            self.dropout_offset[idx] = c.dropout_prob_spread * (2.0 * u[:, 2] - 1.0)
+            self.noise_scale[idx] = 1.0 + c.noise_sigma_spread * (2.0 * u[:, 3] - 1.0)
         self.bias_m[idx] = 0.0
         self.steps_since_reset[idx] = 0
         self._ok[:, idx] = False
@@ -155,15 +185,30 @@ class MarkerDetector:
         t_cap = self._t_cap[slot]
         ok[:] = False
         e_prev = self._e_prev
+        fit = self.fitted
+        if fit is not None:
+            v_rel = (np.asarray(e_rel_W_m, dtype=np.float64) - e_prev) / dt  # marker relative to the camera
+            h = self.cfg.camera_height_m
         for m in range(M - 1, -1, -1):  # oldest slot first: the newest valid frame is written last
             j = j_hi - m
             present = (j >= j_lo) & (j >= 0.0)
             t_j = phase + j / f
             lam = ((t_j - t0) / dt).astype(self.dtype)
             e_j = e_prev + lam[:, None] * (e_rel_W_m - e_prev)
-            seen = present & marker_in_view(e_j, self.cfg, cam_axis_W) & (u[m] >= self.dropout_prob)
+            if fit is None:
+                seen = present & marker_in_view(e_j, self.cfg, cam_axis_W) & (u[m] >= self.dropout_prob)
+            else:
+                c_j = e_j + h * (DOWN_W if cam_axis_W is None else cam_axis_W)  # camera -> marker
+                d_j, off_j, vp_j, va_j = fit.relative_geometry(c_j, cam_axis_W, v_rel)
+                drop = np.clip(1.0 - fit.p_detect(d_j, off_j, vp_j, va_j) + self.dropout_offset, 0.0, 1.0)
+                seen = present & marker_in_view(e_j, self.cfg, cam_axis_W) & (u[m] >= drop)
             if seen.any():
-                meas = e_j[:, :2] + self.bias_m + self.noise_sigma_m[:, None] * w[m]
+                if fit is None:
+                    meas = e_j[:, :2] + self.bias_m + self.noise_sigma_m[:, None] * w[m]
+                else:
+                    sigma = (fit.noise_sigma_m(d_j) * self.noise_scale).astype(self.dtype)
+                    bias = (self.bias_m + fit.bias_xy_m).astype(self.dtype)
+                    meas = e_j[:, :2] + bias + sigma[:, None] * w[m]
                 val[seen] = meas[seen]
                 t_cap[seen] = t_j[seen]
                 ok |= seen
