@@ -129,3 +129,24 @@ def test_capture_vertical_speed_of_successful_episodes() -> None:
     cap = controller_metrics(t)["capture_vertical_speed_m_s"]
     assert cap["median"] == pytest.approx(0.2) and cap["max"] == pytest.approx(0.3)
     assert cap["p95"] == pytest.approx(0.2 + 0.9 * 0.1)  # rank 0.95 * 2 = 1.9 between 0.2 and 0.3
+
+
+def test_paired_sign_test_counts_signs_drops_ties_and_non_finite_pairs() -> None:
+    from skydock.evaluation.metrics import paired_sign_test
+
+    a = np.array([1.0, 2.0, 3.0, 4.0, np.nan])
+    b = np.array([2.0, 2.0, 1.0, 5.0, 1.0])
+    got = paired_sign_test(a, b)
+    # differences -1, 0, +2, -1 (the NaN pair dropped): A lower twice, B lower once, one tie
+    assert (got["episodes"], got["a_lower"], got["b_lower"], got["ties"]) == (4, 2, 1, 1)
+    assert got["median_difference"] == -0.5
+    # exact two-sided binomial on 2 vs 1: 2 * (C(3,0) + C(3,1)) / 2^3 = 1
+    assert got["sign_test_p"] == 1.0
+
+
+def test_paired_sign_test_p_value_of_a_one_sided_sweep() -> None:
+    from skydock.evaluation.metrics import paired_sign_test
+
+    got = paired_sign_test(np.arange(10.0), np.arange(10.0) + 0.5)
+    assert (got["a_lower"], got["b_lower"]) == (10, 0)
+    assert got["sign_test_p"] == 2 / 2**10  # both tails of the all-one-sign outcome

@@ -179,6 +179,37 @@ def paired_comparison(
         "both_fail": int((~sa & ~sb).sum()),
         "success_rate_difference": (int(sa.sum()) - int(sb.sum())) / n if n else None,
         "mcnemar_exact_p": mcnemar_exact_p(a_only, b_only),
+        "both_success_paired": {
+            key: paired_sign_test(np.asarray(table_a[key], float)[sa & sb], np.asarray(table_b[key], float)[sa & sb])
+            for key in PAIRED_CONTINUOUS
+            if key in table_a and key in table_b
+        },
+    }
+
+
+# continuous outcomes compared on the episodes both controllers capture (lower is better for each)
+PAIRED_CONTINUOUS = ("time_to_dock_s", "planar_error_m")
+
+
+def paired_sign_test(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+    """Exact two-sided sign test of paired values ``a`` vs ``b`` (same episodes): who is lower, by how much.
+
+    ``a_lower`` / ``b_lower`` count the episodes where A's (B's) value is the smaller one (ties dropped);
+    ``median_difference`` is the median of A - B; ``sign_test_p`` is the exact binomial p-value (the
+    McNemar computation on the two counts). Non-finite pairs are dropped.
+    """
+    ok = np.isfinite(a) & np.isfinite(b)
+    d = a[ok] - b[ok]
+    a_lower, b_lower = int((d < 0).sum()), int((d > 0).sum())
+    return {
+        "episodes": int(d.size),
+        "a_lower": a_lower,
+        "b_lower": b_lower,
+        "ties": int(d.size) - a_lower - b_lower,
+        "median_a": float(np.median(a[ok])) if d.size else None,
+        "median_b": float(np.median(b[ok])) if d.size else None,
+        "median_difference": float(np.median(d)) if d.size else None,
+        "sign_test_p": mcnemar_exact_p(a_lower, b_lower),
     }
 
 

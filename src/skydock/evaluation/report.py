@@ -642,11 +642,57 @@ def _paired_section(metrics: Mapping[str, Any]) -> str:
         for p in pairs
     ]
     header = ["pair (A vs B)", "both succeed", "only A", "only B", "both fail", "A - B (points)", "McNemar exact p"]
-    return (
+    text = (
         "## Paired comparison on common episodes\n\n"
         "Every controller ran exactly the same episodes (same seeds; identical initial conditions, disturbances "
         "and sensor noise), so the comparison is paired.\n\n" + _table(header, rows) + "\n"
     )
+    cont = [
+        [
+            f"{p['a']} vs {p['b']}",
+            title,
+            q["episodes"],
+            fmt(q["median_a"]),
+            fmt(q["median_b"]),
+            fmt(q["median_difference"]),
+            f"{q['a_lower']} / {q['b_lower']}",
+            f"{q['sign_test_p']:.3g}",
+        ]
+        for p in pairs
+        for key, (title, fmt) in _CONTINUOUS.items()
+        if (q := p.get("both_success_paired", {}).get(key)) and q["episodes"]
+    ]
+    if cont:
+        text += (
+            "\nOn the episodes both controllers capture, how fast and how accurately (lower is better for both; "
+            "exact sign test on the per-episode differences):\n\n"
+            + _table(
+                [
+                    "pair (A vs B)",
+                    "quantity",
+                    "episodes",
+                    "median A",
+                    "median B",
+                    "median A - B",
+                    "A lower / B lower",
+                    "sign test p",
+                ],
+                cont,
+            )
+            + "\n"
+        )
+    return text
+
+
+def _fmt_s(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f} s"
+
+
+def _fmt_cm(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.2f} cm"
+
+
+_CONTINUOUS = {"time_to_dock_s": ("time to dock", _fmt_s), "planar_error_m": ("planar error", _fmt_cm)}
 
 
 def _failure_section(metrics: Mapping[str, Any]) -> str:
@@ -771,6 +817,8 @@ def glossary_entries(metrics: Mapping[str, Any]) -> dict[str, str]:
         "tau_max": "the safety gate's largest accepted marker age (`autonomy.gate.tau_max_s`)",
         "r_gate": "the safety gate's radius: descent below the gate height is authorised only inside it",
         "95 % CI (Wilson)": "Wilson score interval of a success proportion; reliable near 0 % and 100 %",
+        "sign test p": "two-sided exact binomial test on the signs of the per-episode differences of a quantity "
+        "(time to dock, planar error) over the episodes both controllers capture; p < 0.05 counts as a difference",
         "McNemar exact p": "two-sided exact binomial test on the discordant episodes of two controllers run on the "
         "same episodes (paired); p < 0.05 counts as a difference",
         "seed space": "independent episode streams (skydock.rng): "
