@@ -76,12 +76,13 @@ class CameraModel:
                 fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
                 if not fs.isOpened():
                     raise ValueError("not an OpenCV YAML/XML file")
-                K = fs.getNode("camera_matrix").mat()
+                K_node = fs.getNode("camera_matrix").mat()
                 d = fs.getNode("distortion_coefficients").mat()
                 width, height = int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real())
                 fs.release()
-                if K is None:
+                if K_node is None:
                     raise ValueError("no camera_matrix")
+                K = np.asarray(K_node, dtype=np.float64)
                 dist = np.zeros(5) if d is None else np.asarray(d, dtype=np.float64).ravel()
         except (KeyError, ValueError, TypeError, cv2.error, json.JSONDecodeError) as exc:
             raise SkydockError(
