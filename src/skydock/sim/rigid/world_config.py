@@ -46,9 +46,6 @@ class RigidWorldConfig:
     foot_friction: float = param(
         0.8, unit="1", lo=0.0, hi=5.0, doc="Sliding friction of foot on deck (rubber on composite)."
     )
-    camera_fovy_deg: float = param(
-        70.0, unit="deg", lo=10.0, hi=170.0, doc="Child downward camera vertical field of view."
-    )
     spacing_m: float = param(
         30.0, unit="m", lo=5.0, hi=1000.0, doc="Grid spacing between the environments of one model."
     )
