@@ -142,6 +142,22 @@ class DetectorConfig:
     apriltag_decimate: float = param(
         1.0, unit="1", lo=1.0, hi=8.0, doc="pupil-apriltags quad_decimate (1: full resolution, QVGA is small)."
     )
+    qr_require_payload: bool = param(
+        True,
+        unit="-",
+        doc="QR: a located code counts only when it decodes to vision.fiducial.qr_text (false: a located code "
+        "whose payload cannot be read counts too, with its corners from the finder patterns: measured at QVGA "
+        "with 0.7 px blur, the 0.40 m code is read in 22/30 frames at 1.5 m and 1/30 at 2 m but located in 30/30 "
+        "and 28/30; any QR code, or a pattern like one, would then be taken for the deck).",
+    )
+    min_contrast_dn: float = param(
+        16.0,
+        unit="DN",
+        lo=0.0,
+        hi=255.0,
+        doc="A frame whose brightest and darkest pixels differ by less than this is blank or saturated: no "
+        "detection is tried.",
+    )
     max_reprojection_px: float = param(
         2.0,
         unit="px",
