@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "skydock.commands.sweep",
     "skydock.commands.mission",
     "skydock.commands.render",
+    "skydock.commands.vision",
     "skydock.fieldlog.cli",
 )
 
