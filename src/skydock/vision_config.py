@@ -138,7 +138,15 @@ class DetectorConfig:
     """The fiducial detector and pose estimate (``vision.detector.*``)."""
 
     refine_corners: bool = param(True, unit="-", doc="Refine the four corners with cv2.cornerSubPix.")
-    refine_window_px: int = param(3, unit="px", lo=1, hi=20, doc="Half-size of the corner refinement window.")
+    refine_window_px: int = param(
+        5,
+        unit="px",
+        lo=1,
+        hi=20,
+        doc="Half-size of the corner refinement window, capped by the detector at 0.4 of a marker cell. Measured on "
+        "50 noisy fast-rendered ArUco frames at 1 m: median rotation error 0.88 / 0.75 / 0.53 / 0.70 deg with 2 / 3 "
+        "/ 5 / 7 px.",
+    )
     apriltag_decimate: float = param(
         1.0, unit="1", lo=1.0, hi=8.0, doc="pupil-apriltags quad_decimate (1: full resolution, QVGA is small)."
     )

@@ -64,7 +64,7 @@ KNOWN_POSE = camera_pose(0.06, -0.04, 1.0, math.radians(10.0), 0.0, math.radians
 @pytest.mark.parametrize("family", FAMILIES)
 def test_known_pose_gives_the_marker_and_its_pose_within_1cm_and_1deg(family: str) -> None:
     cfg, r, det = setup(family)
-    img = r.render(*KNOWN_POSE)  # no sensor noise: one pose; the noisy median is the slow test below
+    img = r.render(*KNOWN_POSE)  # no sensor noise: one pose; the noisy median is the next test
     found = det.detect(img)
     assert found is not None and found.family == family
     if family == "qr":
@@ -92,7 +92,6 @@ def test_corners_come_in_the_order_of_marker_corners_M(family: str, yaw_deg: flo
     assert np.max(np.linalg.norm(found.corners_px - expected, axis=1)) < 1.0
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("family", FAMILIES)
 def test_median_pose_error_over_50_poses_at_1m_is_under_1cm_and_1deg(family: str) -> None:
     _, r, det = setup(family)

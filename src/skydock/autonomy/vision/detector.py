@@ -108,7 +108,7 @@ class FiducialDetector:
         if self.family == "qr":
             self._backend = cv2.QRCodeDetector()
             m = marker_image(vision.fiducial).modules
-            self._qr_modules = m
+            self._qr_modules = self._cells = m
             # symbol and finder-pattern outer corners in module units (x right, y down from the symbol's TL)
             self._qr_symbol_mod = np.array([[0, 0], [m, 0], [m, m], [0, m]], dtype=np.float64)
             finder = ((0, 0), (m - 7, 0), (0, m - 7))
@@ -122,9 +122,11 @@ class FiducialDetector:
         elif self.family == "aruco":
             dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, vision.fiducial.aruco_dictionary))
             self._backend = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
+            self._cells = int(dictionary.markerSize) + 2
         else:
             import pupil_apriltags
 
+            self._cells = 8  # 6 x 6 data bits in the black border (unused: pupil-apriltags refines its own edges)
             self._backend = pupil_apriltags.Detector(
                 families="tag36h11",
                 nthreads=1,
@@ -229,7 +231,7 @@ class FiducialDetector:
         m = self._qr_modules
         module_px = math.sqrt(cv2.contourArea(det.corners_px.astype(np.float32))) / m
         # the window must stay inside one module: a finder corner borders a one-module white separator
-        w = int(max(1, min(self.vision.detector.refine_window_px, round(0.5 * module_px))))
+        w = int(max(1, min(self.vision.detector.refine_window_px, round(0.4 * module_px))))
         H0 = cv2.getPerspectiveTransform(self._qr_symbol_mod.astype(np.float32), det.corners_px.astype(np.float32))
         pred = cv2.perspectiveTransform(self._qr_finder_mod.reshape(-1, 1, 2), H0).reshape(-1, 2)
         h, wd = gray.shape
@@ -245,8 +247,13 @@ class FiducialDetector:
         return Detection(det.family, det.marker_id, det.payload, corners, self._qr_finder_M, ref)
 
     def _refine(self, gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
-        """Sub-pixel corners (``cv2.cornerSubPix``); a corner that moves more than the window keeps its place."""
-        w = int(self.vision.detector.refine_window_px)
+        """Sub-pixel corners (``cv2.cornerSubPix``); a corner that moves more than the window keeps its place.
+
+        The half-window is ``refine_window_px``, at most 0.4 of a cell of the marker: a window reaching
+        past the first cell sees the edges of the next ones, which do not pass through the corner.
+        """
+        cell_px = math.sqrt(abs(cv2.contourArea(corners.astype(np.float32)))) / self._cells
+        w = int(max(1, min(self.vision.detector.refine_window_px, round(0.4 * cell_px))))
         h, wd = gray.shape
         inside = np.all((corners >= w + 1) & (corners <= np.array([wd - w - 2, h - w - 2])), axis=1)
         if not np.any(inside):
