@@ -19,7 +19,8 @@ runs the fiducial detector on them and fits this model (``sensors.marker.model =
 
   Features are standardised with the fit's mean and scale (stored) before the coefficients apply.
 * planar noise std as a function of the camera-to-marker distance, sigma(d) = a + b d (m),
-  least squares on the per-distance-bin robust std of the planar error (per axis);
+  least squares on the per-distance-bin std of the planar error (per axis, 4-sigma clipped: the
+  Gaussian core; the fraction of gross outliers is reported in the summary);
 * a constant planar bias (median planar error per axis, m).
 
 The frame rate, latency and bias walk stay the paper's (the fit is of the detector; latency
@@ -155,27 +156,53 @@ def robust_sigma(x: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(x - np.median(x))))
 
 
+def clipped_sigma(x: np.ndarray, k: float = 4.0, iterations: int = 10) -> float:
+    """Std after iterative ``k``-sigma clipping about the median: the Gaussian core of a heavy-tailed error.
+
+    The detector's planar errors are mostly Gaussian-like with a few gross outliers (a wrong corner,
+    the mirror pose of IPPE): a plain std is dominated by those, the MAD underestimates the
+    shoulders; clipping at 4 sigma keeps the core and its shoulders (the outliers are reported apart).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.size < 2:
+        return math.nan
+    keep = np.ones(x.size, dtype=bool)
+    sigma = float(x.std(ddof=1))
+    for _ in range(iterations):
+        centre = float(np.median(x[keep]))
+        new_keep = np.abs(x - centre) <= k * sigma
+        if new_keep.sum() < 2:
+            break
+        sigma = float(x[new_keep].std(ddof=1))
+        if np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    return sigma
+
+
 def fit_noise_line(
     dist_m: np.ndarray, err_xy_m: np.ndarray, bins: int = 12, min_count: int = 20
 ) -> tuple[float, float, list[dict[str, float]]]:
-    """sigma(d) = a + b d: weighted least squares on per-distance-bin robust per-axis std of the planar error.
+    """sigma(d) = a + b d: weighted least squares on per-distance-bin per-axis std of the planar error.
 
-    ``err_xy_m`` (N, 2) planar errors (measured - true) of the detected frames, bias removed by the
-    per-bin median. Bins are distance quantiles; a bin with fewer than ``min_count`` frames is skipped.
-    Returns ``(a_m, b_m_per_m, table)``; the line is constrained to sigma >= 0 over the fitted range
-    (a negative intercept is kept when the data say so, but b is clipped at 0).
+    ``err_xy_m`` (N, 2) planar errors (measured - true) of the detected frames; per bin and axis the
+    std after 4-sigma clipping about the median (:func:`clipped_sigma`). Bins are distance quantiles,
+    at most ``bins`` and at least ``min_count`` frames each (fewer bins when there are few detections).
+    Returns ``(a_m, b_m_per_m, table)``, constrained to a >= 0 and b >= 0 (a negative slope gives the
+    weighted mean as a constant, a negative intercept the weighted line through the origin).
     """
     d = np.asarray(dist_m, dtype=np.float64)
     e = np.asarray(err_xy_m, dtype=np.float64)
     if d.size < 2 * min_count:
         raise SkydockError(f"too few detections ({d.size}) to fit the marker noise; need at least {2 * min_count}")
+    bins = max(1, min(bins, d.size // min_count))
     edges = np.unique(np.quantile(d, np.linspace(0.0, 1.0, bins + 1)))
     rows: list[dict[str, float]] = []
     for lo, hi in itertools.pairwise(edges):
         sel = (d >= lo) & ((d < hi) | (hi == edges[-1]))
         if sel.sum() < min_count:
             continue
-        s = math.sqrt(0.5 * (robust_sigma(e[sel, 0]) ** 2 + robust_sigma(e[sel, 1]) ** 2))
+        s = math.sqrt(0.5 * (clipped_sigma(e[sel, 0]) ** 2 + clipped_sigma(e[sel, 1]) ** 2))
         rows.append(
             {
                 "d_lo_m": float(lo),
@@ -185,6 +212,8 @@ def fit_noise_line(
                 "count": int(sel.sum()),
             }
         )
+    if not rows:  # pragma: no cover - the bins hold >= min_count frames by construction
+        raise SkydockError("no distance bin holds enough detections to fit the marker noise")
     dm = np.array([r["d_mean_m"] for r in rows])
     sm = np.array([r["sigma_m"] for r in rows])
     wt = np.array([r["count"] for r in rows], dtype=np.float64)
@@ -192,8 +221,10 @@ def fit_noise_line(
         return float(sm[0]), 0.0, rows
     A = np.column_stack([np.ones_like(dm), dm]) * np.sqrt(wt)[:, None]
     (a, b), *_ = np.linalg.lstsq(A, sm * np.sqrt(wt), rcond=None)
-    if b < 0.0:  # noise does not shrink with distance: a constant
+    if b < 0.0:  # noise does not grow with distance: a constant
         a, b = float(np.average(sm, weights=wt)), 0.0
+    elif a < 0.0:  # sigma >= 0 at every distance: the line through the origin
+        a, b = 0.0, float(np.sum(wt * dm * sm) / np.sum(wt * dm * dm))
     return float(a), float(b), rows
 
 
