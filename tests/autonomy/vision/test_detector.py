@@ -92,6 +92,19 @@ def test_corners_come_in_the_order_of_marker_corners_M(family: str, yaw_deg: flo
     assert np.max(np.linalg.norm(found.corners_px - expected, axis=1)) < 1.0
 
 
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 1.0, 0.0, 0.0, 0.0), (0.03, -0.02, 0.8, 0.05, 0.0, 0.02)])
+def test_qr_aligned_with_the_image_axes_is_read(pose: tuple[float, ...]) -> None:
+    # the child flying with the carrier's heading: cv2.QRCodeDetector alone reads neither of these
+    # frames (OpenCV 4.14), the cv2.QRCodeDetectorAruco fallback does
+    cfg, r, det = setup("qr")
+    R_D_C, p_D_C = camera_pose(*pose)
+    found = det.detect(r.render(R_D_C, p_D_C))
+    assert found is not None and found.payload == cfg.vision.fiducial.qr_text
+    R_C_M, t = truth(r, R_D_C, p_D_C)
+    expected = r.camera.project(marker_corners_M(cfg.vision.fiducial.size_m) @ R_C_M.T + t)
+    assert np.max(np.linalg.norm(found.corners_px - expected, axis=1)) < 1.0
+
+
 @pytest.mark.parametrize("family", FAMILIES)
 def test_median_pose_error_over_50_poses_at_1m_is_under_1cm_and_1deg(family: str) -> None:
     _, r, det = setup(family)

@@ -2,9 +2,12 @@
 
 Runs on the vehicle as on rendered frames: OpenCV and pupil-apriltags only, no simulator.
 
-* QR: ``cv2.QRCodeDetector`` (the classic detector; on small, blurred QVGA codes it decodes
-  more often than ``cv2.QRCodeDetectorAruco``, which is ~3x faster but loses the payload first,
-  see ``docs/vision.md``). A code counts when it decodes to ``vision.fiducial.qr_text``; with
+* QR: ``cv2.QRCodeDetector`` (the classic detector), then ``cv2.QRCodeDetectorAruco`` when the
+  classic one reads no matching payload. Measured on fast-rendered QVGA frames (40 poses each,
+  tilt up to 8 deg): at any heading the classic detector reads 37/40 at 1 m and 36/40 at 1.5 m,
+  the ArUco-based one 26 and 21 (it is ~3x faster but loses small, blurred codes first); with
+  the code nearly aligned with the image axes the classic one reads only 11/40 at 0.8 m and 21/40
+  at 1 m, the ArUco-based one 39 and 29; one after the other 39 and 34. A code counts when it decodes to ``vision.fiducial.qr_text``; with
   ``vision.detector.qr_require_payload = false`` a located code whose payload cannot be read
   counts too (its corners and orientation come from the finder patterns), a code that decodes
   to another payload never does.
@@ -107,6 +110,7 @@ class FiducialDetector:
         self._backend: Any
         if self.family == "qr":
             self._backend = cv2.QRCodeDetector()
+            self._qr_fallback = cv2.QRCodeDetectorAruco()
             m = marker_image(vision.fiducial).modules
             self._qr_modules = self._cells = m
             # symbol and finder-pattern outer corners in module units (x right, y down from the symbol's TL)
@@ -182,19 +186,37 @@ class FiducialDetector:
         return det, why
 
     def _detect_qr(self, gray: np.ndarray) -> tuple[Detection | None, str]:
-        try:
-            text, points, _ = self._backend.detectAndDecode(gray)
-        except cv2.error as exc:  # a degenerate quad inside OpenCV's decoder
-            return None, f"QR detector failed ({str(exc).strip().splitlines()[-1]})"
-        if points is None:
-            return None, "no QR code"
+        """The classic detector first, ``cv2.QRCodeDetectorAruco`` when it reads no matching payload.
+
+        Each misses codes the other reads: near-axis-aligned codes (the child flying with the
+        carrier's heading) defeat the classic detector at 0.8 to 1 m, small codes the ArUco-based one.
+        """
         want = self.vision.fiducial.qr_text
-        if text and text != want:
-            return None, f"QR payload {text!r} is not {want!r}"
-        if not text and self.vision.detector.qr_require_payload:
+        located: np.ndarray | None = None
+        other: str | None = None
+        failure = ""
+        for backend in (self._backend, self._qr_fallback):
+            try:
+                text, points, _ = backend.detectAndDecode(gray)
+            except cv2.error as exc:  # a degenerate quad inside OpenCV's decoder
+                failure = f"QR detector failed ({str(exc).strip().splitlines()[-1]})"
+                continue
+            if points is None or np.asarray(points).size != 8:
+                continue
+            corners = np.asarray(points, dtype=np.float64).reshape(4, 2)
+            if text == want:
+                return Detection("qr", None, text, corners), ""
+            if text:
+                other = other or text
+            elif located is None:
+                located = corners
+        if other is not None:
+            return None, f"QR payload {other!r} is not {want!r}"
+        if located is None:
+            return None, failure or "no QR code"
+        if self.vision.detector.qr_require_payload:
             return None, "QR code located but not decoded"
-        corners = np.asarray(points, dtype=np.float64).reshape(4, 2)
-        return Detection("qr", None, text or None, corners), ""
+        return Detection("qr", None, None, located), ""
 
     def _detect_aruco(self, gray: np.ndarray) -> tuple[Detection | None, str]:
         corners, ids, _ = self._backend.detectMarkers(gray)
