@@ -99,7 +99,10 @@ def rpy_deg(R: np.ndarray) -> np.ndarray:
 
 
 class FiducialDetector:
-    """Finds the configured marker in a frame and estimates its pose with the camera model ``camera``."""
+    """Finds the configured marker in a frame and estimates its pose with the camera model ``camera``.
+
+    Holds OpenCV / pupil-apriltags detector objects, which are not thread-safe: one instance per thread.
+    """
 
     def __init__(self, vision: VisionConfig, camera: CameraModel) -> None:
         self.vision = vision
@@ -248,7 +251,7 @@ class FiducialDetector:
         The symbol's bottom-right corner has no finder pattern (OpenCV extrapolates it, ~0.9 px RMS
         at 1 m against ~0.2 px for the others); a homography through the 12 refined finder corners
         puts it within ~0.3 px, and the pose is refined on all 12 (median rotation error 0.4 instead
-        of 2.5 deg at 1 m, see ``docs/vision.md``).
+        of 2.5 deg at 1 m, 50 noisy frames).
         """
         m = self._qr_modules
         module_px = math.sqrt(cv2.contourArea(det.corners_px.astype(np.float32))) / m
