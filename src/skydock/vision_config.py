@@ -209,10 +209,29 @@ class RenderConfig:
         doc="Scene brightness relative to a nominal exposure (1: white paper at ~230 DN); > 1 saturates.",
     )
     blur_samples: int = param(
-        5, unit="-", lo=1, hi=32, doc="Poses averaged over the exposure for motion blur (1: no blur)."
+        5,
+        unit="-",
+        lo=1,
+        hi=32,
+        doc="Poses averaged over the exposure for motion blur (1: no blur, the mid-exposure frame). The fast "
+        "renderer integrates an image motion that is a uniform translation (within 1 px) by one warp and a line "
+        "convolution instead.",
     )
     legs_in_view: bool = param(
-        True, unit="-", doc="Draw the child's landing legs, which enter the image corners, as occluders."
+        True,
+        unit="-",
+        doc="Draw the child's landing legs and feet as occluders (rigid in the camera frame; with the default "
+        "lens and rigid child they lie outside the field of view, a wider lens sees them in the corners).",
+    )
+    shadow_illumination: float = param(
+        1.0,
+        unit="1",
+        lo=0.0,
+        hi=1.0,
+        doc="Fast renderer: illumination of the deck in the child's shadow (its body box projected straight down), "
+        "relative to the lit deck. A choice: 1 (no shadow) matches skydock's MuJoCo renderer (flat ambient "
+        "exposure); about 0.4 is MuJoCo's default scene lit from above with shadows (its headlight, ambient 0.1 + "
+        "diffuse 0.4, remains where the directional light, diffuse 0.7, is blocked: 0.5 / 1.2).",
     )
 
     def __post_init__(self) -> None:
