@@ -146,3 +146,25 @@ def test_bad_inputs_are_one_error_line(
 def test_vision_without_a_sub_command_prints_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["vision"]) == 2
     assert "detect" in capsys.readouterr().out
+
+
+def test_an_interrupted_run_writes_the_rows_read_so_far(
+    tmp_path: Path, renderer: FastRenderer, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skydock.autonomy.vision.detector import FiducialDetector
+
+    _write_frames(tmp_path / "imgs", renderer)
+    calls = []
+    original = FiducialDetector.detect_with_reason
+
+    def stop_at_the_second(self: FiducialDetector, image: np.ndarray) -> tuple[object, str]:
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(self, image)
+
+    monkeypatch.setattr(FiducialDetector, "detect_with_reason", stop_at_the_second)
+    target = tmp_path / "det.csv"
+    assert main(["vision", "detect", "--images", str(tmp_path / "imgs"), "--out", str(target)]) == 130
+    assert [r["frame"] for r in _rows(target.read_text())] == ["f0.png"]
+    assert "interrupted after 1 frames" in capsys.readouterr().out

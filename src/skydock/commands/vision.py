@@ -15,7 +15,8 @@ seconds since the first frame; images: empty), ``valid`` (1 with a pose), ``reas
 (``t_C_M`` x/y/z in m, ZYX roll/pitch/yaw of ``R_C_M`` in deg: a marker facing the camera has
 roll near 180), the RMS reprojection (px) and the processing time (ms). A frame that cannot be
 used (another size than the calibration, an unreadable image file, no contrast) is a row with
-its reason, not an error: the run goes on.
+its reason, not an error: the run goes on. A camera runs until ``--max-frames`` or Ctrl-C; an
+interrupted run keeps (and with ``--out`` writes) the rows read so far and exits with 130.
 """
 
 from __future__ import annotations
@@ -148,28 +149,34 @@ def _detect(args: argparse.Namespace) -> int:
     writer = csv.writer(buffer if out is not None else sys.stdout, lineterminator="\n")
     writer.writerow(COLUMNS)
     n_frames = n_valid = 0
-    for name, t_s, image, unreadable in frames:
-        start = time.perf_counter()
-        if unreadable:
-            result: tuple[Any, Any, str] = (None, None, unreadable)
-        else:
-            detection, reason = detector.detect_with_reason(image)
-            pose = None
-            if detection is not None:
-                pose, reason = detector.estimate_pose_with_reason(detection)
-            result = (detection, pose, reason)
-        writer.writerow(_row(name, t_s, result, time.perf_counter() - start))
-        n_frames += 1
-        n_valid += result[1] is not None
-        if out is None:
-            sys.stdout.flush()
+    interrupted = False
+    try:
+        for name, t_s, image, unreadable in frames:
+            start = time.perf_counter()
+            if unreadable:
+                result: tuple[Any, Any, str] = (None, None, unreadable)
+            else:
+                detection, reason = detector.detect_with_reason(image)
+                pose = None
+                if detection is not None:
+                    pose, reason = detector.estimate_pose_with_reason(detection)
+                result = (detection, pose, reason)
+            writer.writerow(_row(name, t_s, result, time.perf_counter() - start))
+            n_frames += 1
+            n_valid += result[1] is not None
+            if out is None:
+                sys.stdout.flush()
+    except KeyboardInterrupt:  # a camera runs until stopped: keep the frames read so far
+        interrupted = True
     summary = f"{n_frames} frames, {n_valid} with a pose ({cfg.vision.fiducial.family}, {camera.width}x{camera.height})"
+    if interrupted:
+        summary = f"interrupted after {summary}"
     if out is not None:
         write_text_atomic(out, buffer.getvalue())
         print(f"wrote {out}: {summary}")
     else:
         print(summary, file=sys.stderr)
-    return 0
+    return 130 if interrupted else 0
 
 
 def register(subparsers: Any) -> None:
