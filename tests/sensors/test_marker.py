@@ -42,7 +42,7 @@ def ideal(**changes: float | int) -> MarkerConfig:
         camera_height_m=0.0,
     )
     base.update(changes)
-    return dataclasses.replace(MarkerConfig(), **base)
+    return dataclasses.replace(MarkerConfig(), **base)  # type: ignore[arg-type]
 
 
 def detector(n: int, cfg: MarkerConfig, seed: int) -> MarkerDetector:
@@ -603,3 +603,27 @@ def test_fitted_model_corrupt_file_is_one_line_naming_it(tmp_path: object) -> No
     with pytest.raises(SkydockError, match=r"broken_fit\.json") as info:
         MarkerDetector(4, _fitted_cfg(fitted_file=str(path)), DT, np.random.default_rng(0))
     assert "\n" not in str(info.value)
+
+
+def test_fitted_constant_model_in_the_terminal_simulator_matches_the_paper_model(tmp_path: object) -> None:
+    """The terminal simulator with model = fitted and a constant fit (p = 0.85, 1.5 cm) gives the paper's rollout.
+
+    Same per-episode streams and the same draws; the fitted branch computes its threshold and noise
+    from the fit, so identical observations show that the draw pattern is unchanged.
+    """
+    from skydock.config import SkydockConfig, with_overrides
+    from skydock.sensors.marker_fit import constant_model
+    from skydock.sim.terminal import TerminalRecoverySim
+
+    path = constant_model(0.85, 0.015).save(f"{tmp_path}/const_fit.json")
+    paper = SkydockConfig()
+    fitted = with_overrides(paper, {"sensors.marker.model": "fitted", "sensors.marker.fitted_file": str(path)})
+    runs = []
+    for cfg in (paper, fitted):
+        sim = TerminalRecoverySim(32, cfg, seed=5)
+        g = np.random.default_rng(6)
+        obs = [sim.reset()]
+        for _ in range(120):
+            obs.append(sim.step(g.uniform(-1, 1, (sim.n, 3))).obs)
+        runs.append(np.stack(obs))
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -66,7 +66,7 @@ def test_noise_line_recovers_a_plus_b_d() -> None:
 
 def test_geometry_features_at_a_known_geometry() -> None:
     """On axis at 2 m: size 0.4 * 228 / 2 = 45.6 px; the half-diagonal 8.05 deg fits inside 27.8 deg (margin 0)."""
-    kw = dict(focal_px=228.0, marker_size_m=0.4, exposure_s=0.004, fov_ref_deg=27.8)
+    kw = dict(focal_px=228.0, marker_size_m=0.4, exposure_s=0.004, fov_ref_deg=27.8, fov_diag_deg=41.7)
     X = geometry_features(np.array([2.0]), np.array([0.0]), np.array([1.0]), np.array([0.5]), 2.0, **kw)
     size_px = 0.4 * 228.0 / 2.0
     assert X[0, FEATURES.index("log2_size_px")] == pytest.approx(math.log2(size_px))
@@ -79,6 +79,9 @@ def test_geometry_features_at_a_known_geometry() -> None:
     X = geometry_features(np.array([2.0]), np.array([math.radians(25.0)]), 0.0, 0.0, 1.0, **kw)
     half_diag = math.degrees(math.atan(0.4 / math.sqrt(2.0) / 2.0))
     assert X[0, FEATURES.index("edge_margin_deg")] == pytest.approx(27.8 - 25.0 - half_diag)
+    assert X[0, FEATURES.index("edge_margin_diag_deg")] == 0.0  # inside the image diagonal's cone
+    X = geometry_features(np.array([2.0]), np.array([math.radians(40.0)]), 0.0, 0.0, 1.0, **kw)
+    assert X[0, FEATURES.index("edge_margin_diag_deg")] == pytest.approx(41.7 - 40.0 - half_diag)
 
 
 def test_relative_geometry_distance_angle_and_velocity_split() -> None:
@@ -103,6 +106,7 @@ def fitted_example() -> FittedMarkerModel:
         marker_size_m=0.4,
         exposure_s=0.004,
         fov_ref_deg=27.8,
+        fov_diag_deg=41.7,
         noise_a_m=0.002,
         noise_b_m_per_m=0.004,
         bias_xy_m=np.array([0.001, -0.002]),

@@ -72,7 +72,7 @@ def _figures(result: Any, out: Path) -> None:
     fam = result.family
     grid, sweep, model = result.grid, result.sweep, result.model
     # --- detection probability vs height
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    fig, ax = plt.subplots(figsize=(7.0, 4.4))
     h = grid.conditions["height_m"]
     hs = np.unique(h)
     p, lo, hi = [], [], []
@@ -142,7 +142,7 @@ def _figures(result: Any, out: Path) -> None:
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(f"{fam}: detection vs height ({model.marker_size_m:g} m marker, QVGA)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     save_figure_atomic(fig, out / DETECTION_FIGURE)
     plt.close(fig)
 
@@ -220,7 +220,7 @@ def _report(result: Any, metrics: dict[str, Any]) -> str:
         f"# Marker detector characterisation: {result.family}",
         "",
         f"{metrics['frames']['total']} frames ({metrics['frames']['sweep']} random sweep, {metrics['frames']['grid']} "
-        f"height grid), seed {result.seed}, {t['total_s']:.1f} s wall on one core "
+        f"height grid), seed {result.seed}: {t['total_s']:.1f} s wall, {t['cpu_s']:.1f} s CPU in one process "
         f"({t['ms_per_frame']:.1f} ms per frame; render {t['ms_per_rendered_frame_render']:.1f} ms and detect "
         f"{t['ms_per_rendered_frame_detect']:.1f} ms per rendered frame, {t['rendered_frames']} rendered).",
         "",

@@ -201,6 +201,7 @@ class MarkerDetector:
                 c_j = e_j + h * (DOWN_W if cam_axis_W is None else cam_axis_W)  # camera -> marker
                 d_j, off_j, vp_j, va_j = fit.relative_geometry(c_j, cam_axis_W, v_rel)
                 drop = np.clip(1.0 - fit.p_detect(d_j, off_j, vp_j, va_j) + self.dropout_offset, 0.0, 1.0)
+                drop = drop.astype(self.dtype)  # compared in the dtype the paper's dropout is held in
                 seen = present & marker_in_view(e_j, self.cfg, cam_axis_W) & (u[m] >= drop)
             if seen.any():
                 if fit is None:

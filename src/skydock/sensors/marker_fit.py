@@ -12,6 +12,10 @@ runs the fiducial detector on them and fits this model (``sensors.marker.model =
   - ``edge_margin_deg``: min(0, fov_ref - (off-axis angle + the marker's angular half-diagonal))
     in degrees, fov_ref the camera's vertical half field of view: 0 while the whole marker fits
     inside the image's inscribed cone, negative as it leaves the image;
+  - ``edge_margin_diag_deg``: the same against the half field of view of the image diagonal
+    (negative: the marker cannot be inside the image at any yaw); with the first, a piecewise-linear
+    logit between the inscribed and the circumscribed cone (the simulators do not know the
+    marker's rotation in the image);
   - ``blur_px``: image-plane motion during the exposure, f_px * exposure_s * |v_perp| / distance
     plus the scale change of the marker's half side, (size_px / 2) * exposure_s * |v_along| / distance;
   - ``log_illum`` and ``log_illum_sq``: natural log of the scene illumination (1 nominal) and its
@@ -48,6 +52,7 @@ FEATURES: tuple[str, ...] = (
     "log2_size_px",
     "log2_size_px_sq",
     "edge_margin_deg",
+    "edge_margin_diag_deg",
     "blur_px",
     "log_illum",
     "log_illum_sq",
@@ -56,6 +61,7 @@ FEATURE_DOC: dict[str, str] = {
     "log2_size_px": "log2(size_m * focal_px / distance_m): the marker's apparent side in px",
     "log2_size_px_sq": "log2_size_px squared",
     "edge_margin_deg": "min(0, fov_ref_deg - (off_axis_deg + atan(size_m / sqrt(2) / distance_m) in deg))",
+    "edge_margin_diag_deg": "min(0, fov_diag_deg - (off_axis_deg + atan(size_m / sqrt(2) / distance_m) in deg))",
     "blur_px": "focal_px * exposure_s * |v_perp| / distance_m + (size_px / 2) * exposure_s * |v_along| / distance_m",
     "log_illum": "ln(illumination), 1 = nominal exposure",
     "log_illum_sq": "log_illum squared",
@@ -84,16 +90,19 @@ def geometry_features(
     marker_size_m: float,
     exposure_s: float,
     fov_ref_deg: float,
+    fov_diag_deg: float,
 ) -> np.ndarray:
     """The raw feature matrix (N, len(FEATURES)) from the camera-to-marker geometry (see the module doc)."""
     d = np.maximum(np.asarray(dist_m, dtype=np.float64), 1e-6)
     size_px = marker_size_m * focal_px / d
     log_size = np.log2(size_px)
     half_diag = np.arctan(marker_size_m / math.sqrt(2.0) / d)
-    margin = np.minimum(0.0, fov_ref_deg - np.degrees(np.asarray(off_axis_rad) + half_diag))
+    extent_deg = np.degrees(np.asarray(off_axis_rad) + half_diag)
+    margin = np.minimum(0.0, fov_ref_deg - extent_deg)
+    margin_diag = np.minimum(0.0, fov_diag_deg - extent_deg)
     blur = focal_px * exposure_s * np.abs(v_perp_m_s) / d + 0.5 * size_px * exposure_s * np.abs(v_along_m_s) / d
     log_il = np.log(np.broadcast_to(np.maximum(np.asarray(illumination, dtype=np.float64), 1e-6), d.shape))
-    return np.stack([log_size, log_size**2, margin, blur, log_il, log_il**2], axis=-1)
+    return np.stack([log_size, log_size**2, margin, margin_diag, blur, log_il, log_il**2], axis=-1)
 
 
 def fit_logistic(
@@ -240,6 +249,7 @@ class FittedMarkerModel:
     marker_size_m: float
     exposure_s: float
     fov_ref_deg: float
+    fov_diag_deg: float
     noise_a_m: float
     noise_b_m_per_m: float
     bias_xy_m: np.ndarray  # (2,)
@@ -270,6 +280,7 @@ class FittedMarkerModel:
             marker_size_m=self.marker_size_m,
             exposure_s=self.exposure_s,
             fov_ref_deg=self.fov_ref_deg,
+            fov_diag_deg=self.fov_diag_deg,
         )
 
     def p_detect_features(self, X: np.ndarray) -> np.ndarray:
@@ -335,6 +346,7 @@ class FittedMarkerModel:
                 "marker_size_m": self.marker_size_m,
                 "exposure_s": self.exposure_s,
                 "fov_ref_deg": self.fov_ref_deg,
+                "fov_diag_deg": self.fov_diag_deg,
                 "illumination_nominal": self.illumination_nominal,
             },
             "noise": {
@@ -379,6 +391,7 @@ class FittedMarkerModel:
                 marker_size_m=float(g["marker_size_m"]),
                 exposure_s=float(g["exposure_s"]),
                 fov_ref_deg=float(g["fov_ref_deg"]),
+                fov_diag_deg=float(g["fov_diag_deg"]),
                 illumination_nominal=float(g.get("illumination_nominal", 1.0)),
                 noise_a_m=float(nz["a_m"]),
                 noise_b_m_per_m=float(nz["b_m_per_m"]),
@@ -446,6 +459,7 @@ def constant_model(
         marker_size_m=0.4,
         exposure_s=0.004,
         fov_ref_deg=27.8,
+        fov_diag_deg=41.7,
         noise_a_m=float(sigma_m),
         noise_b_m_per_m=0.0,
         bias_xy_m=np.asarray(bias_xy_m, dtype=np.float64),

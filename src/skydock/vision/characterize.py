@@ -387,6 +387,7 @@ def model_geometry(model: FittedMarkerModel) -> dict[str, float]:
         "marker_size_m": model.marker_size_m,
         "exposure_s": model.exposure_s,
         "fov_ref_deg": model.fov_ref_deg,
+        "fov_diag_deg": model.fov_diag_deg,
     }
 
 
@@ -413,6 +414,8 @@ def fit_marker_model(cfg: SkydockConfig, family: str, rec: FrameRecords) -> Fitt
         "marker_size_m": float(cfg.vision.fiducial.size_m),
         "exposure_s": float(cam.exposure_s),
         "fov_ref_deg": 0.5 * float(cam.fovy_deg),
+        # the image corner's angle off the optical axis (principal point at the centre)
+        "fov_diag_deg": math.degrees(math.atan(math.hypot(0.5 * cam.width_px, 0.5 * cam.height_px) / float(K[1, 1]))),
     }
     X = record_features(rec, geom)
     y = rec.detected.astype(np.float64)
@@ -437,6 +440,7 @@ def fit_marker_model(cfg: SkydockConfig, family: str, rec: FrameRecords) -> Fitt
         marker_size_m=geom["marker_size_m"],
         exposure_s=geom["exposure_s"],
         fov_ref_deg=geom["fov_ref_deg"],
+        fov_diag_deg=geom["fov_diag_deg"],
         noise_a_m=a,
         noise_b_m_per_m=b,
         bias_xy_m=bias,
@@ -595,6 +599,7 @@ def characterize(
 
     cfg = with_overrides(cfg, {"vision.fiducial.family": family})
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     renderer = FastRenderer(cfg)
     detector = FiducialDetector(cfg.vision, renderer.camera)
     t_setup = time.perf_counter() - t0
@@ -624,6 +629,7 @@ def characterize(
         "grid_s": grid_rec.wall_s,
         "fit_s": t_fit,
         "total_s": wall,
+        "cpu_s": time.process_time() - cpu0,
         "render_s": sweep.render_s + grid_rec.render_s,
         "detect_s": sweep.detect_s + grid_rec.detect_s,
         "frames": total,
