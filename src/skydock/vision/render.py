@@ -32,7 +32,8 @@ in the camera frame: a coverage mask computed once from the exact ray-capsule di
 photometry (gray level = reflectance x ``illumination`` x :data:`NOMINAL_WHITE_DN`, so an
 illumination above about 1.1 saturates white) and, when a generator is given, sensor noise
 (shot noise of std ``sqrt(shot_noise_gain x signal)`` and Gaussian read noise
-``read_noise_dn``, one Gaussian draw per pixel), clipped to 0..255 and rounded to uint8.
+``read_noise_dn``, one Gaussian draw per pixel, by a 2^16-entry inverse-CDF table: tails cut at
+4.3 sigma), clipped to 0..255 and rounded to uint8.
 
 Pixel coordinates are OpenCV's (integer values at pixel centres), the same as
 :class:`~skydock.autonomy.vision.camera.CameraModel` and ``cv2.projectPoints``. Thread-safe:
@@ -42,7 +43,9 @@ nothing mutable is shared between calls (the recovery loop renders on worker thr
 from __future__ import annotations
 
 import copy
+import functools
 import math
+from statistics import NormalDist
 from typing import TYPE_CHECKING
 
 import cv2
@@ -96,6 +99,18 @@ def _undistort(pixels: np.ndarray, cam: CameraModel, P: np.ndarray | None) -> np
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
     eye = np.eye(3)
     return cv2.undistortPointsIter(pixels, cam.K, cam.dist, eye, eye if P is None else P, criteria)
+
+
+def _adjugate(M: np.ndarray) -> np.ndarray:
+    """Adjugate of a 3x3 matrix: its inverse times its determinant (enough for a homography, defined up to scale)."""
+    (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+    return np.array(
+        [
+            [e * i - f * h, c * h - b * i, b * f - c * e],
+            [f * g - d * i, a * i - c * g, c * d - a * f],
+            [d * h - e * g, b * g - a * h, a * e - b * d],
+        ]
+    )
 
 
 def _interpolate_rotation(R0: np.ndarray, R1: np.ndarray, lam: float) -> np.ndarray:
@@ -185,6 +200,7 @@ class FastRenderer:
         self._corners_D = (self.R_D_M @ marker_corners_M(vision.fiducial.size_m).T).T + self.p_D_M
         self._build_texture(cfg)
         self._build_canvas()
+        self._K_canvas_inv = np.linalg.inv(self._K_canvas)
         self._build_shadow(cfg, child_params(cfg.rigid))
         self._build_legs(cfg, child_params(cfg.rigid))
 
@@ -388,16 +404,16 @@ class FastRenderer:
     def _marker_homography(self, R_D_C: np.ndarray, p_D_C: np.ndarray) -> np.ndarray:
         """Canvas pixel ~ H (x_M, y_M, 1) for points of the deck plane in marker coordinates."""
         R_C_D = R_D_C.T
-        R_C_M = R_C_D @ self.R_D_M
-        t = R_C_D @ (self.p_D_M - p_D_C)
-        return self._K_canvas @ np.column_stack([R_C_M[:, 0], R_C_M[:, 1], t])
+        E = R_C_D @ self.R_D_M  # columns r1, r2 (r3 unused: the plane z_M = 0) ...
+        E[:, 2] = R_C_D @ (self.p_D_M - p_D_C)  # ... and t
+        return self._K_canvas @ E
 
     def _level(self, H_M: np.ndarray) -> int:
         """Pyramid level whose texels are about one canvas pixel (at the marker centre, else the image centre)."""
-        G = np.linalg.inv(H_M @ self._M_from_level[0])  # canvas pixel -> level-0 texel
+        G = _adjugate(H_M @ self._M_from_level[0])  # canvas pixel -> level-0 texel (up to scale)
         w, h = self._canvas_size
         for p in ((H_M @ np.array([0.0, 0.0, 1.0])), np.array([0.5 * w, 0.5 * h, 1.0])):
-            if H_M is not None and p[2] > 0.0:
+            if p[2] > 0.0:
                 px = p / p[2]
                 if 0.0 <= px[0] <= w and 0.0 <= px[1] <= h:
                     q = G @ px
@@ -425,7 +441,7 @@ class FastRenderer:
             borderValue=self._background_u8,
         )
         # canvas pixels whose ray goes up (d_D z >= 0) do not meet the deck plane in front of the camera
-        n = (R_D_C @ np.linalg.inv(self._K_canvas))[2]
+        n = (R_D_C @ self._K_canvas_inv)[2]
         rect = np.array([[-1.0, -1.0], [w, -1.0], [w, h], [-1.0, h]])
         if np.any(rect @ n[:2] + n[2] >= 0.0):
             sky = _clip_polygon_halfplane(rect, n)
@@ -467,11 +483,14 @@ class FastRenderer:
         w, h = self._canvas_size
         pts = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0], [0.0, h - 1.0, 1.0]])
         pts = np.vstack([pts, [0.5 * (w - 1.0), 0.5 * (h - 1.0), 1.0]])
-        K_inv = np.linalg.inv(self._K_canvas)
+        K_inv = self._K_canvas_inv
         for R in (R0, R1):
             if np.any(pts @ (R @ K_inv)[2] >= 0.0):  # a ray that misses the deck plane
                 return None
-        F = self._marker_homography(R1, p1) @ np.linalg.inv(self._marker_homography(R0, p0))
+        H0 = self._marker_homography(R0, p0)
+        adj = _adjugate(H0)
+        det = float(adj[0] @ H0[:, 0])  # adj(H) H = det(H) I: the sign keeps in-front points at w > 0
+        F = self._marker_homography(R1, p1) @ (adj if det > 0.0 else -adj)
         moved = pts @ F.T
         if np.any(moved[:, 2] <= 0.0):
             return None
@@ -498,8 +517,11 @@ class FastRenderer:
             kernel[y0 + 1, x0 + 1] += fx * fy / n
         return kernel
 
-    def _reflectance(self, R0: np.ndarray, p0: np.ndarray, R1: np.ndarray | None, p1: np.ndarray | None) -> np.ndarray:
-        """(canvas) float32 reflectance x illumination of the deck averaged over the exposure."""
+    def _reflectance(
+        self, R0: np.ndarray, p0: np.ndarray, R1: np.ndarray | None, p1: np.ndarray | None
+    ) -> tuple[np.ndarray, float]:
+        """The canvas of the exposure and the factor that makes it reflectance x illumination: ``(image, scale)``,
+        ``image`` uint8 (one sharp warp, no shadow) or float32."""
         if R1 is None or p1 is None:
             n, R_mid, p_mid = 1, R0, p0
         else:
@@ -508,14 +530,13 @@ class FastRenderer:
         level = self._level(self._marker_homography(R_mid, p_mid)) if p_mid[2] > 0.0 else 0
         shift = None if n == 1 or R1 is None or p1 is None else self._uniform_shift(R0, p0, R1, p1)
         if n == 1 or shift is not None:
-            # one warp; a uniform image motion is the same average as the warps, as a convolution
-            image, light = self._deck_sample(R_mid, p_mid, level)
-            deck: np.ndarray = image.astype(np.float32)
+            # one warp; a uniform image motion integrated over the exposure is a convolution
+            deck, light = self._deck_sample(R_mid, p_mid, level)
             if shift is not None and float(np.hypot(*shift)) > 1e-3:
-                deck = cv2.filter2D(deck, -1, self._shift_kernel(shift), borderType=cv2.BORDER_REPLICATE)
+                deck = cv2.filter2D(deck, cv2.CV_32F, self._shift_kernel(shift), borderType=cv2.BORDER_REPLICATE)
             if light is None:
-                return deck * np.float32(1.0 / 255.0)
-            return deck * light * np.float32(1.0 / (255.0 * 255.0))
+                return deck, 1.0 / 255.0
+            return np.multiply(deck, light, dtype=np.float32), 1.0 / (255.0 * 255.0)
         assert R1 is not None and p1 is not None
         fractions = (np.arange(n) + 0.5) / n
         poses = [(_interpolate_rotation(R0, R1, float(s)), p0 + float(s) * (p1 - p0)) for s in fractions]
@@ -528,7 +549,7 @@ class FastRenderer:
                 cv2.accumulateProduct(image, self._full_light if light is None else light, acc)
             else:
                 cv2.accumulate(image, acc)
-        return acc * np.float32(1.0 / (255.0 * n * (255.0 if shaded else 1.0)))
+        return acc, 1.0 / (255.0 * n * (255.0 if shaded else 1.0))
 
     def render(
         self,
@@ -550,24 +571,40 @@ class FastRenderer:
         if R_D_C_end is not None or p_D_C_end_m is not None:
             R1 = R0 if R_D_C_end is None else np.asarray(R_D_C_end, dtype=np.float64)
             p1 = p0 if p_D_C_end_m is None else np.asarray(p_D_C_end_m, dtype=np.float64)
-        reflectance = self._reflectance(R0, p0, R1, p1)
+        image, scale = self._reflectance(R0, p0, R1, p1)
         if self._remap is not None:
-            reflectance = cv2.remap(reflectance, self._remap[0], self._remap[1], cv2.INTER_LINEAR)
+            image = cv2.remap(image, self._remap[0], self._remap[1], cv2.INTER_LINEAR)
+        to_dn = scale * self._white_dn
+        if rng is None and self._leg_keep is None:
+            return cv2.convertScaleAbs(image, alpha=to_dn)  # rounded to nearest and saturated at 255
+        signal = np.multiply(image, np.float32(to_dn), dtype=np.float32)
         if self._leg_keep is not None and self._leg_add is not None:
-            reflectance = reflectance * self._leg_keep + self._leg_add
-        signal = reflectance * np.float32(self._white_dn)
+            signal *= self._leg_keep
+            signal += self._leg_add * np.float32(self._white_dn)
         if rng is not None:
-            std = np.sqrt(np.float32(self._read_var) + np.float32(self._shot_gain) * np.maximum(signal, 0.0))
-            signal = signal + std * _standard_normal(rng, signal.shape)
-        return np.clip(np.rint(signal), 0.0, 255.0).astype(np.uint8)
+            std = signal * np.float32(self._shot_gain)  # signal >= 0: reflectances are
+            std += np.float32(self._read_var)
+            np.sqrt(std, out=std)
+            std *= _standard_normal(rng, signal.shape)
+            signal += std
+            np.maximum(signal, 0.0, out=signal)
+        return cv2.convertScaleAbs(signal)  # rounded to nearest (ties to even) and saturated at 255
+
+
+_NORMAL_LEVELS = 1 << 16
+
+
+@functools.cache
+def _normal_table() -> np.ndarray:
+    """Quantiles of N(0, 1) at the midpoints of 2^16 equal-probability bins (float32)."""
+    inv_cdf = NormalDist().inv_cdf
+    return np.array([inv_cdf((k + 0.5) / _NORMAL_LEVELS) for k in range(_NORMAL_LEVELS)], dtype=np.float32)
 
 
 def _standard_normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
-    """float32 N(0, 1) draws by Box-Muller from ``rng``'s uniforms (about 3x faster than its float32 normals)."""
-    size = int(np.prod(shape))
-    half = (size + 1) // 2
-    u = rng.random((2, half), dtype=np.float32)
-    radius = np.sqrt(np.float32(-2.0) * np.log1p(-u[0]))  # 1 - u in (0, 1]
-    angle = np.float32(2.0 * np.pi) * u[1]
-    z = np.concatenate([radius * np.cos(angle), radius * np.sin(angle)])
-    return z[:size].reshape(shape)
+    """float32 N(0, 1) draws from ``rng`` by table inverse CDF (about 3x faster than its float32 normals).
+
+    16-bit resolution: the tails are cut at 4.3 sigma and the variance is 1 to 1e-5.
+    """
+    index = rng.integers(0, _NORMAL_LEVELS, size=int(np.prod(shape)), dtype=np.uint16)
+    return np.take(_normal_table(), index).reshape(shape)
