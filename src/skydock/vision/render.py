@@ -67,6 +67,7 @@ FOOT_GRAY = 0.1  # reflectance of the feet: their rgba in skydock.sim.rigid.mode
 NEAR_CLIP_M = 0.01  # near clipping plane for the occluders (MuJoCo's default znear for a 1 m model)
 _LEG_SUPERSAMPLE = 3  # rays per pixel side for the leg coverage mask
 _MIN_LEVEL_PX = 16  # the coarsest pyramid level is at least this many texels across
+_MAX_TEXTURE_PX = 4096  # the finest level at most this many texels across (the marker is resampled to fit)
 _DISC_VERTICES = 64  # polygon of the deck disc the shadow is clipped to
 _UNIFORM_SHIFT_TOL_PX = 1.0  # blur by one warp and a convolution when the image motion varies less than this
 
@@ -203,20 +204,26 @@ class FastRenderer:
         self._K_canvas_inv = np.linalg.inv(self._K_canvas)
         self._build_shadow(cfg, child_params(cfg.rigid))
         self._build_legs(cfg, child_params(cfg.rigid))
+        _normal_table()  # built once per process, here rather than in the first noisy frame
 
     # ------------------------------------------------------------------ precomputation
 
     def _build_texture(self, cfg: SkydockConfig) -> None:
         """The deck texture pyramid in marker axes, and each level's texel -> marker-plane affine."""
         mi = marker_image(cfg.vision.fiducial)
-        n = mi.image.shape[0]
-        texel = mi.side_m / n
+        marker = mi.image
         half = 0.5 * mi.side_m
         radius = 0.5 * cfg.vehicles.deck_diameter_m
         centre = (self.R_D_M.T @ (np.zeros(3) - self.p_D_M))[:2]  # the deck centre in marker coordinates
         xmin, xmax = min(centre[0] - radius, -half), max(centre[0] + radius, half)
         ymin, ymax = min(centre[1] - radius, -half), max(centre[1] + radius, half)
-        extent_px = max(xmax - xmin, ymax - ymin) / texel
+        extent_m = max(xmax - xmin, ymax - ymin)
+        if extent_m / (mi.side_m / marker.shape[0]) > _MAX_TEXTURE_PX:  # a fine marker far off the deck centre
+            side_px = max(8, int(_MAX_TEXTURE_PX * mi.side_m / extent_m))
+            marker = cv2.resize(marker, (side_px, side_px), interpolation=cv2.INTER_AREA)
+        n = marker.shape[0]
+        texel = mi.side_m / n
+        extent_px = extent_m / texel
         levels = max(0, math.floor(math.log2(max(extent_px, 1.0) / _MIN_LEVEL_PX)))
         pad = 2 + 2**levels  # background margin: every level's border stays background under pyrDown
         left = math.ceil((-half - xmin) / texel) + pad
@@ -232,7 +239,7 @@ class FastRenderer:
         coverage = np.clip((radius - dist) / texel + 0.5, 0.0, 1.0)  # antialiased disc edge
         r = cfg.vision.render
         tex = r.background_gray + (r.deck_gray - r.background_gray) * coverage
-        tex[top : top + n, left : left + n] = mi.image / 255.0
+        tex[top : top + n, left : left + n] = marker / 255.0
         level0 = np.clip(np.rint(255.0 * tex), 0, 255).astype(np.uint8)
         self._levels = [level0]
         for _ in range(levels):
