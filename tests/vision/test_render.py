@@ -349,3 +349,36 @@ def test_every_family_renders_its_modules(family: str) -> None:
             u, v = _project(renderer.camera, R, p, (R_D_M @ [x_M, y_M, 0.0] + p_D_M)[None, :])[0]
             agree += bit == (_sample(image, np.array([u, v])) > 0.5 * WHITE)
     assert agree == m * m
+
+
+def test_a_distant_marker_is_prefiltered_not_a_moire() -> None:
+    cfg = _cfg()
+    renderer = _renderer()
+    mi = marker_image(cfg.vision.fiducial)
+    n = mi.image.shape[0]
+    R, p = camera_pose(0.01, 0.02, 6.0)  # QR modules ~0.5 px
+    R_D_M, p_D_M = marker_pose_deck(cfg.vision.fiducial)
+    h = 0.5 * mi.side_m
+    texture_corners_D = (R_D_M @ np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]]).T).T + p_D_M
+    src = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]], dtype=np.float32)
+    K, s = renderer.camera.K, 8
+    # reference: the texture drawn 8x finer, each pixel the mean of its 8 x 8 sub-pixels (a box-filtered pixel)
+    K8 = np.array(
+        [[s * K[0, 0], 0.0, s * K[0, 2] + (s - 1) / 2], [0.0, s * K[1, 1], s * K[1, 2] + (s - 1) / 2], [0, 0, 1]]
+    )
+    fine_px = _project(CameraModel(320 * s, 240 * s, K8, np.zeros(5)), R, p, texture_corners_D)
+    fine = cv2.warpPerspective(
+        mi.image.astype(np.float32), cv2.getPerspectiveTransform(src, fine_px.astype(np.float32)), (320 * s, 240 * s)
+    )
+    reference = cv2.resize(fine, (320, 240), interpolation=cv2.INTER_AREA) * WHITE / 255.0
+    px = _project(renderer.camera, R, p, texture_corners_D)
+    H = cv2.getPerspectiveTransform(src, px.astype(np.float32))
+    nearest = cv2.warpPerspective(mi.image, H, (320, 240), flags=cv2.INTER_NEAREST).astype(float) * WHITE / 255.0
+    inside = (
+        slice(math.ceil(px[:, 1].min()) + 1, math.floor(px[:, 1].max())),
+        slice(math.ceil(px[:, 0].min()) + 1, math.floor(px[:, 0].max())),
+    )
+    image = renderer.render(R, p).astype(float)
+    err = np.abs(image[inside] - reference[inside]).mean()
+    err_nearest = np.abs(nearest[inside] - reference[inside]).mean()
+    assert err < 25.0 and err < 0.4 * err_nearest
