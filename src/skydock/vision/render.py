@@ -432,21 +432,48 @@ class FastRenderer:
                         return int(np.clip(math.floor(math.log2(rho)), 0, len(self._levels) - 1))
         return 0
 
-    def _deck_sample(self, R_D_C: np.ndarray, p_D_C: np.ndarray, level: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """One pose's canvas: deck reflectance x 255 (uint8) and the shadow's illumination x 255 (uint8 or None)."""
+    def _deck_sample(
+        self, R_D_C: np.ndarray, p_D_C: np.ndarray, level: int
+    ) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int, int, int]]:
+        """One pose's canvas: deck reflectance x 255 (uint8), the shadow's illumination x 255 (uint8 or None) and
+        the rectangle ``(x0, y0, x1, y1)`` outside which the canvas is background."""
         w, h = self._canvas_size
         if p_D_C[2] <= 0.0:  # at or below the deck surface: its top is not seen
-            return np.full((h, w), self._background_u8, dtype=np.uint8), None
+            return np.full((h, w), self._background_u8, dtype=np.uint8), None, (0, 0, 0, 0)
         H_M = self._marker_homography(R_D_C, p_D_C)
         H = H_M @ self._M_from_level[level]
-        image = cv2.warpPerspective(
-            self._levels[level],
-            H,
-            (w, h),
-            flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=self._background_u8,
-        )
+        texture = self._levels[level]
+        # the texture's outline one texel out (bilinear support) in the canvas: all else is the border value
+        th, tw = texture.shape
+        outline = np.array([[-1.0, -1.0, 1.0], [tw, -1.0, 1.0], [tw, th, 1.0], [-1.0, th, 1.0]]) @ H.T
+        x0, y0, x1, y1 = 0, 0, w, h
+        if np.all(outline[:, 2] > 0.0):  # in front of the camera: its image is the quad's bounding box
+            xy = outline[:, :2] / outline[:, 2:3]
+            x0, y0 = max(0, math.floor(float(xy[:, 0].min()))), max(0, math.floor(float(xy[:, 1].min())))
+            x1, y1 = min(w, math.ceil(float(xy[:, 0].max())) + 1), min(h, math.ceil(float(xy[:, 1].max())) + 1)
+        if (x0, y0, x1, y1) == (0, 0, w, h):
+            image = cv2.warpPerspective(
+                texture,
+                H,
+                (w, h),
+                flags=cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=self._background_u8,
+            )
+        else:
+            image = np.full((h, w), self._background_u8, dtype=np.uint8)
+            if x1 > x0 and y1 > y0:
+                shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+                image[y0:y1, x0:x1] = cv2.warpPerspective(
+                    texture,
+                    shift @ H,
+                    (x1 - x0, y1 - y0),
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=self._background_u8,
+                )
+            else:
+                x0, y0, x1, y1 = 0, 0, 0, 0
         # canvas pixels whose ray goes up (d_D z >= 0) do not meet the deck plane in front of the camera
         n = (R_D_C @ self._K_canvas_inv)[2]
         rect = np.array([[-1.0, -1.0], [w, -1.0], [w, h], [-1.0, h]])
@@ -454,7 +481,7 @@ class FastRenderer:
             sky = _clip_polygon_halfplane(rect, n)
             if len(sky) >= 3:
                 cv2.fillConvexPoly(image, np.rint(sky * 16).astype(np.int32), self._background_u8, cv2.LINE_8, 4)
-        return image, self._shadow(R_D_C, p_D_C)
+        return image, self._shadow(R_D_C, p_D_C), (x0, y0, x1, y1)
 
     def _shadow(self, R_D_C: np.ndarray, p_D_C: np.ndarray) -> np.ndarray | None:
         """Illumination x 255 on the canvas with the child's shadow drawn in, or None (no shadow in view)."""
@@ -538,16 +565,25 @@ class FastRenderer:
         shift = None if n == 1 or R1 is None or p1 is None else self._uniform_shift(R0, p0, R1, p1)
         if n == 1 or shift is not None:
             # one warp; a uniform image motion integrated over the exposure is a convolution
-            deck, light = self._deck_sample(R_mid, p_mid, level)
+            deck, light, (x0, y0, x1, y1) = self._deck_sample(R_mid, p_mid, level)
             if shift is not None and float(np.hypot(*shift)) > 1e-3:
-                deck = cv2.filter2D(deck, cv2.CV_32F, self._shift_kernel(shift), borderType=cv2.BORDER_REPLICATE)
+                kernel = self._shift_kernel(shift)
+                blurred = np.full(deck.shape, self._background_u8, dtype=np.float32)
+                m = kernel.shape[0] // 2 + 1  # beyond the deck's rectangle and this margin the canvas stays uniform
+                h, w = deck.shape
+                y0, y1, x0, x1 = max(0, y0 - m), min(h, y1 + m), max(0, x0 - m), min(w, x1 + m)
+                if x1 > x0 and y1 > y0:
+                    blurred[y0:y1, x0:x1] = cv2.filter2D(
+                        deck[y0:y1, x0:x1], cv2.CV_32F, kernel, borderType=cv2.BORDER_REPLICATE
+                    )
+                deck = blurred
             if light is None:
                 return deck, 1.0 / 255.0
             return np.multiply(deck, light, dtype=np.float32), 1.0 / (255.0 * 255.0)
         assert R1 is not None and p1 is not None
         fractions = (np.arange(n) + 0.5) / n
         poses = [(_interpolate_rotation(R0, R1, float(s)), p0 + float(s) * (p1 - p0)) for s in fractions]
-        samples = [self._deck_sample(R, p, level) for R, p in poses]
+        samples = [self._deck_sample(R, p, level)[:2] for R, p in poses]
         shaded = any(light is not None for _, light in samples)
         w, h = self._canvas_size
         acc = np.zeros((h, w), dtype=np.float32)
