@@ -22,7 +22,7 @@ import numpy as np
 
 from skydock.cli import add_config_arguments
 from skydock.commands.argtypes import config_float, config_int, config_int_from, controller_list, input_file, output_dir
-from skydock.config import SkydockConfig, load_config, to_toml
+from skydock.config import MARKER_MODELS, SkydockConfig, load_config, to_toml, with_overrides
 from skydock.controllers.base import Controller
 from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
 from skydock.errors import SkydockError
@@ -188,6 +188,7 @@ def run_evaluation(
     progress: bool = False,
     tables_out: dict[str, EpisodeTable] | None = None,
     resume: bool = False,
+    pair_statistical_marker: bool = True,
 ) -> dict[str, Any]:
     """Evaluate in the held-out seed space and write the run folder; returns the metrics dict.
 
@@ -195,6 +196,10 @@ def run_evaluation(
     ``policy_path`` is the ``ppo`` one. ``pd_gains_source`` says where the PD's gains came from.
     ``tables_out``: filled with each controller's episode table. ``resume``: continue a killed
     run of the same campaign from its completed shards (:mod:`skydock.runstate`).
+
+    With ``sensors.marker.model = rendered`` and ``pair_statistical_marker``, every controller also
+    runs the same episodes with the paper's statistical marker model, and ``metrics.json`` /
+    the report compare the two (:mod:`skydock.evaluation.marker_models`).
 
     ``metrics.json`` and ``episodes.csv`` depend only on the campaign (byte for byte, resumed
     or not, whatever ``batch``); wall-clock times go to ``timing.json``. The returned dict
@@ -239,6 +244,15 @@ def run_evaluation(
     )
     if tables_out is not None:
         tables_out.update(tables)
+    marker_comparison = None
+    if cfg.sensors.marker.model == "rendered" and pair_statistical_marker:
+        marker_comparison = _pair_with_statistical_marker(
+            cfg, controllers, tables, episodes, seed, difficulty, batch, world, progress, state
+        )
+        extra_sections = [
+            *_sections(extra_sections),
+            ("Rendered vision vs the statistical marker model", marker_comparison[1]),
+        ]
     fc = failure_class_config(cfg)
     labels = {name: label_failures(t, fc) for name, t in tables.items()}
     policy = None
@@ -252,6 +266,8 @@ def run_evaluation(
     metrics["policies"] = {n: {"path": str(Path(f)), "sha256": _sha256(Path(f))} for n, f in paths.items()}
     if "pd" in tables:
         metrics["pd_gains"] = pd_gains_record(cfg, pd_gains_source or "config")
+    if marker_comparison is not None:
+        metrics["marker_model_comparison"] = marker_comparison[0]
     write_text_atomic(out / "episodes.csv", episodes_csv(tables, labels))
     if figures:
         plot_heldout_comparison(metrics, tables, out / FIG_HELDOUT)
@@ -269,6 +285,47 @@ def run_evaluation(
     write_json_atomic(out / "metrics.json", metrics)  # last: its presence marks a complete run
     state.finish()
     return {**metrics, "wall_s": wall}
+
+
+def _sections(extra: Mapping[str, str] | Sequence[tuple[str, str]] | None) -> list[tuple[str, str]]:
+    if extra is None:
+        return []
+    return list(extra.items()) if isinstance(extra, Mapping) else list(extra)
+
+
+def _pair_with_statistical_marker(
+    cfg: SkydockConfig,
+    controllers: Sequence[Controller] | Mapping[str, Controller],
+    rendered: Mapping[str, EpisodeTable],
+    episodes: int,
+    seed: int,
+    difficulty: float,
+    batch: int,
+    world: str,
+    progress: bool,
+    state: CampaignState,
+) -> tuple[dict[str, Any], str]:
+    """Run the controllers again on the same episodes with the paper's marker model; the comparison and its section."""
+    from skydock.evaluation.marker_models import PAPER_SUFFIX, marker_comparison_section, marker_model_comparison
+
+    paper_cfg = with_overrides(cfg, {"sensors.marker.model": "paper"})
+    ctrl = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
+    stat = evaluate_controllers(
+        {f"{n}{PAPER_SUFFIX}": c for n, c in ctrl.items()},
+        paper_cfg,
+        episodes=episodes,
+        seed=seed,
+        seed_space=SEED_SPACE_EVAL,
+        difficulty=difficulty,
+        batch=batch,
+        trace_episodes=0,
+        world=world,
+        progress=progress,
+        state=state,
+    )
+    statistical = {n.removesuffix(PAPER_SUFFIX): t for n, t in stat.items()}
+    comp = marker_model_comparison(rendered, statistical, cfg)
+    return comp, marker_comparison_section(comp)
 
 
 EVALUATE_OUTPUTS = (
@@ -332,6 +389,10 @@ def _evaluate(args: argparse.Namespace) -> int:
     seed = cfg.evaluation.seed if args.seed is None else args.seed
     difficulty = cfg.evaluation.difficulty if args.difficulty is None else args.difficulty
     world = cfg.evaluation.world if args.world is None else args.world
+    if args.marker is not None:
+        cfg = with_overrides(cfg, {"sensors.marker.model": args.marker})
+    if cfg.sensors.marker.model == "rendered" and world != "rigid":
+        raise SkydockError("--marker rendered needs the MuJoCo world's camera poses: use --world rigid")
     if episodes < 1:
         raise SkydockError(f"--episodes must be at least 1, got {episodes}")
     controllers = [make_controller(n, cfg, files.get(n)) for n in names]
@@ -448,6 +509,14 @@ def register(sub: Any) -> None:
         default=None,
         help="simulation world: the MuJoCo rigid-body model (rigid) or the first-order terminal surrogate "
         "(default: evaluation.world, rigid)",
+    )
+    p.add_argument(
+        "--marker",
+        choices=MARKER_MODELS,
+        default=None,
+        help="marker measurements: paper (the statistical model), fitted (its fit to the detector), rendered "
+        "(camera frames read by the real detector, rigid world; paired with the paper model on the same "
+        "episodes) (default: sensors.marker.model, paper)",
     )
     p.add_argument("--out", required=True, metavar="DIR", type=output_dir, help="run folder")
     p.add_argument(

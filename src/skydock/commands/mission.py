@@ -9,7 +9,7 @@ from typing import Any
 
 from skydock.cli import add_config_arguments
 from skydock.commands.argtypes import config_int, config_int_from, input_file, output_dir
-from skydock.config import load_config, to_toml
+from skydock.config import MARKER_MODELS, load_config, to_toml, with_overrides
 from skydock.errors import SkydockError
 from skydock.mission.config import SCENARIOS
 from skydock.runio import write_text_atomic
@@ -33,6 +33,8 @@ def _mission(args: argparse.Namespace) -> int:
     from skydock.mission.campaign import InvariantViolationError, run_campaign
 
     cfg = load_config(args.config, args.overrides)
+    if args.marker is not None:
+        cfg = with_overrides(cfg, {"sensors.marker.model": args.marker})
     if args.trial is not None and args.trials is not None:
         raise SkydockError("give --trials N (a campaign) or --trial K (its trial K alone), not both")
     if args.trials is None:
@@ -115,6 +117,13 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=config_int("evaluation.seed"), default=0, help="campaign seed (mission seed space)")
     p.add_argument("--controller", default="ppo", help="terminal controller: ppo (shipped policy), pd or teacher")
     p.add_argument("--policy", type=input_file("policy file"), default=None, help="policy file for --controller ppo")
+    p.add_argument(
+        "--marker",
+        choices=MARKER_MODELS,
+        default=None,
+        help="marker measurements of the terminal phase: paper (statistical model), fitted, or rendered (camera "
+        "frames read by the real detector) (default: sensors.marker.model, paper)",
+    )
     p.add_argument("--gps-layout", choices=("v115", "legacy"), default="v115", help="GNSS message layout of the logs")
     p.add_argument("--keep-traces", action="store_true", help="also save each mission's trace (.npz, for render)")
     p.add_argument("--out", type=output_dir, default=Path("runs/mission"), help="run folder")

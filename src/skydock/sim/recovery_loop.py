@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from skydock.rng import EpisodeStreams, NoiseBlock
 from skydock.sensors import MarkerDetector, RangeSensor, RelativeStateBias, RTKReceiver
 from skydock.sensors.marker import frames_per_interval
 from skydock.sim.outcomes import Outcome
+
+if TYPE_CHECKING:
+    from skydock.vision.in_loop import RenderedMarkerDetector
 
 REWARD_TERMS: tuple[str, ...] = (
     "planar_error",
@@ -286,6 +289,8 @@ class RecoveryLoop:
         self.dt = cfg.timing.control_dt_s
         self.auto_reset, self.track_stats = auto_reset, track_stats
         self.use_blend, self.gate_enabled = use_blend, gate_enabled
+        # camera frames rendered from the world's poses and read by the detector (rigid worlds, docs/vision.md)
+        self.rendered_marker = cfg.sensors.marker.model == "rendered"
         self.max_steps = math.ceil(cfg.episode.time_limit_s / self.dt - 1e-9)
         F = dtype
         self.steps = np.zeros(n, dtype=np.int64)
@@ -311,6 +316,13 @@ class RecoveryLoop:
             n, cfg.autonomy.estimator, self.dt, cfg.sensors.marker.latency_max_steps, cfg.episode.tau_v_cap_s, F
         )
 
+    @property
+    def rendered(self) -> RenderedMarkerDetector:
+        """The marker model as the rendered one (only with ``sensors.marker.model = rendered``)."""
+        if not self.rendered_marker:
+            raise RuntimeError("the loop's marker model is not the rendered one")
+        return cast("RenderedMarkerDetector", self.marker)
+
     def noise_plan(self) -> list[NoiseBlock]:
         """The loop's per-step noise blocks (one stream each, rows on the block's ``row_axis``)."""
         n, slots = self.n, frames_per_interval(self.cfg.sensors.marker, self.dt)
@@ -332,7 +344,14 @@ class RecoveryLoop:
         self.rtk_C = RTKReceiver(s.rtk, rng["rtk_child/reset"], F)
         self.rtk_M = RTKReceiver(s.rtk, rng["rtk_carrier/reset"], F)
         self.rel_bias = RelativeStateBias(n, s.relative_bias, self.dt, rng["relative_bias/reset"], F)
-        self.marker = MarkerDetector(n, s.marker, self.dt, rng["marker/reset"], F)
+        if s.marker.model == "rendered":
+            from skydock.vision.in_loop import RenderedMarkerDetector
+
+            self.marker: MarkerDetector = RenderedMarkerDetector(n, self.cfg, self.dt, rng["marker/reset"], F)
+        else:
+            self.marker = MarkerDetector(
+                n, s.marker, self.dt, rng["marker/reset"], F, family=self.cfg.vision.fiducial.family
+            )
         self.range = RangeSensor(s.range, rng["range/reset"], F)
         if self.marker.slots != frames_per_interval(s.marker, self.dt):  # pragma: no cover - one definition
             raise RuntimeError("marker frame slots differ from the noise plan")
@@ -478,7 +497,10 @@ class RecoveryLoop:
         if carrier_nav is not None:
             pm, self.v_M_meas = carrier_nav
         self.tilt_meas = tilt + math.radians(c.sensors.telemetry.carrier_tilt_sigma_deg) * w_tel[:, 3:5]
-        mk = self.marker.step(e, cam_axis_W, w_mk, u_mk)
+        if self.rendered_marker:
+            mk = self.rendered.step(e, cam_axis_W, w_mk, u_mk, active=running)
+        else:
+            mk = self.marker.step(e, cam_axis_W, w_mk, u_mk)
         true_range = np.where(on_deck, np.maximum(gap, 0.0), gap + c.terminal.carrier_agl_m)
         rng_val, rng_ok = self.range.measure(true_range, w_rng, u_rng)
         if range_gap is not None:  # the world's own range sensor (same noise model, its geometry)

@@ -30,6 +30,7 @@ import numpy as np
 
 from skydock.config import SkydockConfig
 from skydock.disturbances import OUProcess, wake_force_n
+from skydock.errors import SkydockError
 from skydock.rng import SEED_SPACE_TRAIN, EpisodeStreams, NoiseBlock
 from skydock.sim.recovery_loop import (
     EPISODE_FIELDS,
@@ -73,6 +74,11 @@ class TerminalRecoverySim(LoopViews, EpisodeRows):
             raise ValueError("n_envs must be >= 1")
         self.n = n_envs
         self.cfg = cfg if cfg is not None else SkydockConfig()
+        if self.cfg.sensors.marker.model == "rendered":
+            raise SkydockError(
+                "sensors.marker.model = rendered needs camera poses, which the first-order terminal world does not "
+                "have: use the MuJoCo world (--world rigid)"
+            )
         self.dt = self.cfg.timing.control_dt_s
         self.auto_reset = auto_reset
         self.track_stats = track_stats

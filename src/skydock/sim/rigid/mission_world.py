@@ -162,6 +162,8 @@ class MissionWorld(RigidRecoveryWorld):
         self.ctrl_C.reset(idx)
         self.child_armed[:] = False
         st = self._true_state()
+        if self.loop.rendered_marker:
+            self._set_camera_poses(st, idx)
         self.loop.reset_rows(idx, st["p_C"], st["v_C"], st["p_M"], st["v_M"], st["tilt"])
         self.loop.ended[:] = True
 
@@ -292,6 +294,8 @@ class MissionWorld(RigidRecoveryWorld):
         nav_p, nav_v = self._carrier_nav(0.0)
         if starts.size:
             self.noise.bind(starts)  # a new attempt draws from its trial's reset streams
+            if self.loop.rendered_marker:
+                self._set_camera_poses(st, starts)
             self.loop.reset_rows(
                 starts,
                 st["p_C"][starts],
@@ -317,6 +321,8 @@ class MissionWorld(RigidRecoveryWorld):
         self._ranges = self._sense_ranges(
             st2, mission_noise
         )  # one sensor per vehicle: the estimator's and the supervisor's
+        if self.loop.rendered_marker:
+            self._set_camera_poses(st2)
         self.loop.observe(
             a,
             st2["p_C"],

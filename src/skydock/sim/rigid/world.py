@@ -395,6 +395,8 @@ class RigidRecoveryWorld(LoopViews, EpisodeRows):
 
     def close(self) -> None:
         self.noise.close()
+        if self.loop.rendered_marker and hasattr(self.loop, "marker"):
+            self.loop.rendered.close()
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
@@ -459,7 +461,14 @@ class RigidRecoveryWorld(LoopViews, EpisodeRows):
         self._clear_warmstart(idx)
         self._forward(idx)
         st = self._true_state()
+        if self.loop.rendered_marker:
+            self._set_camera_poses(st, idx)
         self.loop.reset_rows(idx, st["p_C"][idx], st["v_C"][idx], st["p_M"][idx], st["v_M"][idx], st["tilt"][idx])
+
+    def _set_camera_poses(self, st: dict[str, np.ndarray], rows: np.ndarray | None = None) -> None:
+        """Hand the true vehicle poses to the rendered marker model (``sensors.marker.model = rendered``)."""
+        p_com = st["p_C"] + np.array([0.0, 0.0, self.seat])
+        self.loop.rendered.set_poses(st["R_C"], p_com, st["R_M"], st["p_M"], rows)
 
     def set_child_response(self, rows: np.ndarray, tau_s: np.ndarray) -> None:
         """Tune the velocity loop of the children of ``rows`` to the step-response time constants ``tau_s`` (s).
@@ -600,6 +609,8 @@ class RigidRecoveryWorld(LoopViews, EpisodeRows):
                 sh.resets = resets
                 st["p_C"][sh.rows] = np.nan
         self.range_gap_C = self._sense_child_range(st, sensor_noise)
+        if self.loop.rendered_marker:
+            self._set_camera_poses(st)
         res, success = self.loop.observe(
             a,
             st["p_C"],
@@ -613,6 +624,8 @@ class RigidRecoveryWorld(LoopViews, EpisodeRows):
         )
         if res.done_rows.size:
             res.episodes.update(self.contacts.episode_fields(res.done_rows))
+            if self.loop.rendered_marker:
+                res.episodes.update(self.loop.rendered.episode_fields(res.done_rows))
         if self.world.weld_on_capture and success.any():
             self._weld(np.flatnonzero(success))
         if res.done_rows.size and self.auto_reset:
