@@ -263,12 +263,16 @@ def test_command_writes_the_run_folder(tmp_path: Path) -> None:
         "report.md",
         "detection_vs_height.png",
         "pose_error_vs_height.png",
+        "frames.npz",
         "config.toml",
     ):
         assert (out / name).is_file(), name
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == {"sweep": 400, "grid": 34, "total": 434}
     assert sum(r["frames"] for r in metrics["conditions"]["height_m"]) == 400
+    frames = np.load(out / "frames.npz")
+    assert frames["sweep/detected"].shape == (400,) and frames["grid/height_m"].shape == (34,)
+    assert int(frames["sweep/detected"].sum()) == sum(r["detected"] for r in metrics["conditions"]["height_m"])
     model = FittedMarkerModel.load(out / "fitted_model.json")
     assert model.family == "aruco" and model.frames == 400
     assert "| noise sigma per axis at 1 m |" in (out / "report.md").read_text()

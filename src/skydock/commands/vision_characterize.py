@@ -6,7 +6,8 @@
 
 Writes into the run folder ``DIR``: ``fitted_model.json`` (the fit that ``sensors.marker.model =
 "fitted"`` reads through ``sensors.marker.fitted_file``), ``report.md`` (fitted vs paper),
-``detection_vs_height.png``, ``pose_error_vs_height.png``, ``config.toml`` (the resolved config)
+``detection_vs_height.png``, ``pose_error_vs_height.png``, ``frames.npz`` (every frame's conditions,
+truth geometry, result and errors, to refit or re-bin), ``config.toml`` (the resolved config)
 and ``metrics.json`` (per-condition tables, the height grid, the fit summary, timing; written last,
 it marks a complete run). An existing result is not overwritten without ``--force``.
 """
@@ -29,6 +30,7 @@ METRICS_NAME = "metrics.json"
 REPORT_NAME = "report.md"
 DETECTION_FIGURE = "detection_vs_height.png"
 POSE_FIGURE = "pose_error_vs_height.png"
+FRAMES_NAME = "frames.npz"
 DEFAULT_FRAMES = 10_000
 
 
@@ -256,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
     """The command: check the arguments and the output folder, characterise, fit, write the run folder."""
     from skydock.config import load_config, to_toml
     from skydock.runio import prepare_run_dir, write_json_atomic, write_text_atomic
-    from skydock.vision.characterize import characterize
+    from skydock.vision.characterize import characterize, save_frames
 
     if args.frames < 1:
         raise SkydockError(f"--frames {args.frames}: must be >= 1")
@@ -277,6 +279,7 @@ def run(args: argparse.Namespace) -> int:
     )
     write_text_atomic(out / "config.toml", to_toml(cfg))
     result.model.save(out / MODEL_NAME)
+    save_frames(result, out / FRAMES_NAME)
     metrics = result.metrics()
     _figures(result, out)
     write_text_atomic(out / REPORT_NAME, _report(result, metrics))

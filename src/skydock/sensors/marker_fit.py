@@ -7,8 +7,9 @@ runs the fiducial detector on them and fits this model (``sensors.marker.model =
   compute from its state (camera-to-marker vector, camera axis, relative velocity):
 
   - ``log2_size_px``: log2 of the marker's apparent side, size_m * f_px / distance (px);
-  - ``log2_size_px_sq``: its square (decoding fails both below a module size and, via the
-    field of view, when the marker fills the image);
+  - ``log2_size_px_sq``, ``log2_size_px_cu``: its square and cube (a cubic logit in log size: the
+    decoder's cliff below a few pixels per module is steeper than a quadratic allows; the held-out
+    height grid's log-loss fell from 0.34 to 0.27 on a QR run);
   - ``edge_margin_deg``: min(0, fov_ref - (off-axis angle + the marker's angular half-diagonal))
     in degrees, fov_ref the camera's vertical half field of view: 0 while the whole marker fits
     inside the image's inscribed cone, negative as it leaves the image;
@@ -51,6 +52,7 @@ FIT_KIND = "skydock.marker_fit"
 FEATURES: tuple[str, ...] = (
     "log2_size_px",
     "log2_size_px_sq",
+    "log2_size_px_cu",
     "edge_margin_deg",
     "edge_margin_diag_deg",
     "blur_px",
@@ -60,6 +62,7 @@ FEATURES: tuple[str, ...] = (
 FEATURE_DOC: dict[str, str] = {
     "log2_size_px": "log2(size_m * focal_px / distance_m): the marker's apparent side in px",
     "log2_size_px_sq": "log2_size_px squared",
+    "log2_size_px_cu": "log2_size_px cubed",
     "edge_margin_deg": "min(0, fov_ref_deg - (off_axis_deg + atan(size_m / sqrt(2) / distance_m) in deg))",
     "edge_margin_diag_deg": "min(0, fov_diag_deg - (off_axis_deg + atan(size_m / sqrt(2) / distance_m) in deg))",
     "blur_px": "focal_px * exposure_s * |v_perp| / distance_m + (size_px / 2) * exposure_s * |v_along| / distance_m",
@@ -102,7 +105,7 @@ def geometry_features(
     margin_diag = np.minimum(0.0, fov_diag_deg - extent_deg)
     blur = focal_px * exposure_s * np.abs(v_perp_m_s) / d + 0.5 * size_px * exposure_s * np.abs(v_along_m_s) / d
     log_il = np.log(np.broadcast_to(np.maximum(np.asarray(illumination, dtype=np.float64), 1e-6), d.shape))
-    return np.stack([log_size, log_size**2, margin, margin_diag, blur, log_il, log_il**2], axis=-1)
+    return np.stack([log_size, log_size**2, log_size**3, margin, margin_diag, blur, log_il, log_il**2], axis=-1)
 
 
 def fit_logistic(

@@ -64,6 +64,7 @@ __all__ = [
     "comparison_markdown",
     "comparison_rows",
     "sample_conditions",
+    "save_frames",
 ]
 
 SWEEP_RANGES: dict[str, tuple[float, float]] = {
@@ -575,6 +576,34 @@ class Characterization:
                 }
             )
         return out
+
+
+def save_frames(result: Characterization, path: Any) -> None:
+    """Every frame of the sweep and the grid (conditions, truth geometry, detected, reason, errors) as .npz."""
+    import io
+
+    from skydock.runio import write_bytes_atomic
+
+    arrays: dict[str, np.ndarray] = {}
+    for label, rec in (("sweep", result.sweep), ("grid", result.grid)):
+        for k, v in rec.conditions.items():
+            arrays[f"{label}/{k}"] = np.asarray(v)
+        for k in (
+            "detected",
+            "err_xy_m",
+            "err_z_m",
+            "err_rot_deg",
+            "dist_m",
+            "off_axis_rad",
+            "v_perp_m_s",
+            "v_along_m_s",
+            "rendered",
+        ):
+            arrays[f"{label}/{k}"] = getattr(rec, k)
+        arrays[f"{label}/reason"] = np.array(rec.reason, dtype=str)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def characterize(
