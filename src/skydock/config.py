@@ -734,6 +734,16 @@ class GateConfig:
         doc="In the contact conditions the estimated radius is enlarged by this times tau_V times the measured "
         "lateral speed: how far the child may have moved since the marker frame the estimate rests on.",
     )
+    final_approach_height_m: float = param(
+        0.0,
+        unit="m",
+        lo=0.0,
+        hi=5.0,
+        doc="Below this estimated gap the freshness condition is waived (a final approach on the estimate, as PX4 "
+        "precision landing's PLD_FAPPR_ALT): a camera this close sees too little of a marker sized for the top of the "
+        "terminal region. 0 (default): the paper's gate, freshness required down to the deck; with rendered vision "
+        "a value of about the height where the marker leaves the view is needed (docs/vision.md).",
+    )
     contact_vxy_max_m_s: float = param(
         0.25,
         unit="m/s",

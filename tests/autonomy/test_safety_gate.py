@@ -468,3 +468,15 @@ def test_governor_integral_unwinds_when_the_child_is_slower_than_allowed() -> No
     assert out[0] == pytest.approx(-0.2)
     gate.reset(np.array([0]))
     assert gate.governor_m_s[0] == 0.0
+
+
+def test_final_approach_waives_freshness_only_below_its_height() -> None:
+    cfg = dataclasses.replace(GateConfig(), final_approach_height_m=0.30)
+    stale = np.array([2.0, 2.0, 2.0])  # s: far past tau_max
+    gap = np.array([0.29, 0.30, 0.50])  # m: just below, at and above the final-approach height
+    out = gate_conditions(np.zeros(3), stale, np.zeros((3, 2)), np.zeros(3), np.zeros(3), cfg, gap_hat_m=gap)
+    assert out[:, 1].tolist() == [True, False, False]
+    # off (the paper's gate, the default): stale is stale at any height
+    off = gate_conditions(np.zeros(3), stale, np.zeros((3, 2)), np.zeros(3), np.zeros(3), GateConfig(), gap_hat_m=gap)
+    assert not off[:, 1].any()
+    assert GateConfig().final_approach_height_m == 0.0

@@ -21,6 +21,10 @@ unsafe contact rather than only pause an unsafe descent:
   tighten to ``contact_radius_m`` and ``contact_vxy_max_m_s``, inside the capture envelope
   (r < 0.16 m, v_xy < 0.28 m/s; the paper's r_gate = 0.20 m and 0.30 m/s lie outside it),
   and a pause there climbs back to ``contact_height_m`` instead of hovering over the deck;
+* **final approach** (off by default): below ``final_approach_height_m`` the freshness condition is
+  waived, as PX4's precision landing allows a final approach without the target below
+  ``PLD_FAPPR_ALT``: a marker large enough to be read from the top of the terminal region no
+  longer fits in the camera's view there (measured with rendered frames, ``docs/vision.md``);
 * **descent-speed governor** (:meth:`SafetyGate.supervise`): authorised descent is limited
   to ``descent_speed_max_m_s``, and a PI law on the *measured* relative vertical speed keeps
   the child from sinking faster than the limit (or than the hold law while closed) when the
@@ -77,6 +81,10 @@ def gate_conditions(
     out = np.empty((r_xy_m.shape[0], 4), dtype=bool)
     out[:, 0] = r_check < r_max
     out[:, 1] = tau_v_s < cfg.tau_max_s
+    if gap_hat_m is not None and cfg.final_approach_height_m > 0.0:
+        # final approach (PX4 precision landing's PLD_FAPPR_ALT): so close to the deck the marker no longer fits
+        # in the camera's view, so freshness is waived; lateral and speed conditions still rest on the estimate
+        out[:, 1] |= gap_hat_m < cfg.final_approach_height_m
     out[:, 2] = (np.abs(carrier_tilt_rad[:, 0]) < tilt_max) & (np.abs(carrier_tilt_rad[:, 1]) < tilt_max)
     out[:, 3] = (np.abs(v_rel_z_m_s) < cfg.vz_max_m_s) & (v_rel_xy_m_s < vxy_max)
     return out
