@@ -22,7 +22,8 @@ Per frame, on the ideal pinhole canvas:
   1 px over the canvas, the usual case over a few ms), one warp at the mid-exposure pose
   convolved with the motion's line segment (the exposure integral); otherwise the average of
   ``vision.render.blur_samples`` warps at poses spread uniformly in time (midpoints of equal
-  sub-intervals; positions linear, attitudes along the geodesic). One warp at the mid-exposure
+  sub-intervals; positions linear, attitudes along the geodesic), fewer when the image moves
+  less than a pixel per sample (at least 2). One warp at the mid-exposure
   pose with ``blur_samples = 1``, one at the given pose when no end pose is given. The child's
   shadow is not blurred on the convolution path (it moves with the camera).
 
@@ -509,30 +510,34 @@ class FastRenderer:
         cv2.fillConvexPoly(light, np.rint(px * 16).astype(np.int32), self._shadow_u8, cv2.LINE_AA, 4)
         return light
 
-    def _uniform_shift(self, R0: np.ndarray, p0: np.ndarray, R1: np.ndarray, p1: np.ndarray) -> np.ndarray | None:
-        """The deck's image motion over the exposure (2,), px, when it is a translation of the whole canvas to
-        within :data:`_UNIFORM_SHIFT_TOL_PX` (checked at the canvas corners and centre); None otherwise."""
+    def _image_motion(
+        self, R0: np.ndarray, p0: np.ndarray, R1: np.ndarray, p1: np.ndarray
+    ) -> tuple[np.ndarray | None, float]:
+        """The deck's image motion over the exposure, from the canvas corners and centre: its mean (2,), px, when
+        it is a translation of the whole canvas to within :data:`_UNIFORM_SHIFT_TOL_PX` (else None), and its
+        largest magnitude, px (inf where a ray misses the deck plane)."""
         if p0[2] <= 0.0 or p1[2] <= 0.0:
-            return None
+            return None, math.inf
         w, h = self._canvas_size
         pts = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0], [0.0, h - 1.0, 1.0]])
         pts = np.vstack([pts, [0.5 * (w - 1.0), 0.5 * (h - 1.0), 1.0]])
         K_inv = self._K_canvas_inv
         for R in (R0, R1):
             if np.any(pts @ (R @ K_inv)[2] >= 0.0):  # a ray that misses the deck plane
-                return None
+                return None, math.inf
         H0 = self._marker_homography(R0, p0)
         adj = _adjugate(H0)
         det = float(adj[0] @ H0[:, 0])  # adj(H) H = det(H) I: the sign keeps in-front points at w > 0
         F = self._marker_homography(R1, p1) @ (adj if det > 0.0 else -adj)
         moved = pts @ F.T
         if np.any(moved[:, 2] <= 0.0):
-            return None
+            return None, math.inf
         shift = moved[:, :2] / moved[:, 2:3] - pts[:, :2]
         mean = shift.mean(axis=0)
+        largest = float(np.max(np.hypot(*shift.T)))
         if float(np.max(np.hypot(*(shift - mean).T))) > _UNIFORM_SHIFT_TOL_PX:
-            return None
-        return mean
+            return None, largest
+        return mean, largest
 
     def _shift_kernel(self, shift_px: np.ndarray) -> np.ndarray:
         """Correlation kernel of a uniform image motion ``shift_px`` over the exposure: its line segment, as
@@ -562,7 +567,11 @@ class FastRenderer:
             n = self._blur_samples
             R_mid, p_mid = _interpolate_rotation(R0, R1, 0.5), 0.5 * (p0 + p1)
         level = self._level(self._marker_homography(R_mid, p_mid)) if p_mid[2] > 0.0 else 0
-        shift = None if n == 1 or R1 is None or p1 is None else self._uniform_shift(R0, p0, R1, p1)
+        shift: np.ndarray | None = None
+        if n > 1 and R1 is not None and p1 is not None:
+            shift, largest = self._image_motion(R0, p0, R1, p1)
+            if shift is None:  # samples closer than a pixel apart change nothing visible
+                n = max(2, min(n, math.ceil(largest)))
         if n == 1 or shift is not None:
             # one warp; a uniform image motion integrated over the exposure is a convolution
             deck, light, (x0, y0, x1, y1) = self._deck_sample(R_mid, p_mid, level)
