@@ -7,9 +7,10 @@ The deck is a plane, so the pinhole image of a deck point ``(x, y, 0)`` in the d
 on a disc of ``vehicles.deck_diameter_m`` with reflectance ``vision.render.deck_gray``, and
 ``vision.render.background_gray`` beyond it (the ground far below, flat). The texture's axes are
 the marker's (x right, y up as printed), so the marker's cells are pasted texel for texel at any
-``yaw_deg``. A frame is ``cv2.warpPerspective`` of the texture level whose texels are closest to
-(not smaller than) one image pixel (a ``cv2.pyrDown`` pyramid: a distant marker is its
-pre-filtered image, not a moiré of nearest samples).
+``yaw_deg``. A frame is ``cv2.warpPerspective`` (bilinear) of the texture level with 1 to 2
+texels per image pixel at the marker (along its more compressed axis): a ``cv2.pyrDown``
+pyramid, so a distant marker is its pre-filtered image, not a moiré of nearest samples. Only
+the bounding box of the texture's image is warped; the rest of the canvas is background.
 
 Per frame, on the ideal pinhole canvas:
 
@@ -28,8 +29,11 @@ Per frame, on the ideal pinhole canvas:
   shadow is not blurred on the convolution path (it moves with the camera).
 
 Then lens distortion (``CameraModel.dist`` non-zero: the ideal canvas, made large enough, is
-remapped to the distorted image with maps from ``cv2.undistortPoints``), the landing legs (rigid
-in the camera frame: a coverage mask computed once from the exact ray-capsule distances),
+remapped to the distorted image with maps from ``cv2.undistortPointsIter``), the landing legs
+and feet (rigid in the camera frame: a coverage mask computed once from exact ray-capsule
+distances, 3 x 3 rays per pixel; the legs run from the hub's bottom centre, 5 mm above the
+optical centre, so they are clipped at :data:`NEAR_CLIP_M`; with the default lens none is in
+view),
 photometry (gray level = reflectance x ``illumination`` x :data:`NOMINAL_WHITE_DN`, so an
 illumination above about 1.1 saturates white) and, when a generator is given, sensor noise
 (shot noise of std ``sqrt(shot_noise_gain x signal)`` and Gaussian read noise
