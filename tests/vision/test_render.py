@@ -382,3 +382,19 @@ def test_a_distant_marker_is_prefiltered_not_a_moire() -> None:
     err = np.abs(image[inside] - reference[inside]).mean()
     err_nearest = np.abs(nearest[inside] - reference[inside]).mean()
     assert err < 25.0 and err < 0.4 * err_nearest
+
+
+def test_frames_rendered_on_threads_equal_the_serial_ones() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    renderer = _renderer()
+    poses = [camera_pose(0.02 * k, -0.01 * k, 0.6 + 0.1 * k, 0.02 * k, 0.0, 0.1 * k) for k in range(8)]
+    ends = [camera_pose(0.02 * k + 0.004, -0.01 * k, 0.6 + 0.1 * k, 0.02 * k, 0.01, 0.1 * k) for k in range(8)]
+
+    def frame(k: int) -> np.ndarray:
+        return renderer.render(*poses[k], rng=np.random.default_rng(k), R_D_C_end=ends[k][0], p_D_C_end_m=ends[k][1])
+
+    serial = [frame(k) for k in range(8)]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        threaded = list(pool.map(frame, range(8)))
+    assert all(np.array_equal(a, b) for a, b in zip(serial, threaded, strict=True))
