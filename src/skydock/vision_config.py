@@ -173,6 +173,17 @@ class DetectorConfig:
         hi=50.0,
         doc="A pose whose RMS corner reprojection error exceeds this is rejected (a wrong quad, not a marker).",
     )
+    roi_margin: float = param(
+        0.3,
+        unit="1",
+        lo=0.0,
+        hi=10.0,
+        doc="Simulation only (rendered marker in the loop): the detector reads the crop of the frame around where "
+        "the marker projects, enlarged by this fraction of its size on each side (plus 8 px), with the camera "
+        "matrix shifted to the crop, as an ROI tracker on the vehicle would; 0 reads whole frames. A speed choice: "
+        "the detections are those of the whole frame and the pose agrees within 2 mm (tests/vision/test_in_loop.py; AprilTag "
+        "reads 7x faster). QR frames are always read whole: OpenCV's QR detectors are not crop-invariant.",
+    )
     processing_time_s: float = param(
         0.0,
         unit="s",

@@ -100,3 +100,55 @@ def test_interpolated_rotation_is_the_geodesic_midpoint() -> None:
 def test_rendered_marker_needs_the_rigid_world() -> None:
     with pytest.raises(SkydockError, match="use the MuJoCo world"):
         make_world("terminal", 2, _cfg(), 0, SEED_SPACE_EVAL)
+
+
+@pytest.mark.parametrize("family", ["aruco", "apriltag"])
+def test_reading_the_marker_crop_gives_the_whole_frames_pose(family: str) -> None:
+    """The ROI (crop + shifted principal point) is a speed path only: same detection, same pose (QR excluded)."""
+    from skydock.autonomy.vision.detector import FiducialDetector
+    from skydock.vision.render import FastRenderer, camera_pose
+
+    cfg = _cfg(**{"vision.fiducial.family": family})
+    renderer = FastRenderer(cfg)
+    sim = make_world("rigid", PAIRS, cfg, 0, SEED_SPACE_EVAL, 0.0)
+    try:
+        marker = sim.loop.rendered
+        full = FiducialDetector(cfg.vision, renderer.camera)
+        crop = FiducialDetector(cfg.vision, renderer.camera)
+        agreed = 0
+        for x, y, z, roll in [
+            (0.05, -0.02, 1.2, 0.05),
+            (-0.1, 0.08, 1.8, -0.08),
+            (0.2, 0.1, 2.4, 0.1),
+            (0.0, 0.0, 0.9, 0.0),
+        ]:
+            R, p = camera_pose(x, y, z, roll, 0.03, 0.4)
+            img = renderer.render(R, p)
+            roi = marker._roi(R, p)
+            if roi is None:  # the marker's crop would be most of the frame: read whole
+                continue
+            x0, y0, x1, y1 = roi
+            crop.camera = marker._crop_camera(x0, y0, x1 - x0, y1 - y0)
+            a = full.detect(img)
+            b = crop.detect(np.ascontiguousarray(img[y0:y1, x0:x1]))
+            assert (a is None) == (b is None)
+            if a is None or b is None:
+                continue
+            pa, pb = full.estimate_pose(a), crop.estimate_pose(b)
+            assert pa is not None and pb is not None
+            np.testing.assert_allclose(pb.t_C_M_m, pa.t_C_M_m, atol=2e-3)
+            agreed += 1
+        assert agreed >= 3
+    finally:
+        sim.close()
+
+
+def test_qr_frames_are_read_whole() -> None:
+    from skydock.vision.render import camera_pose
+
+    sim = make_world("rigid", PAIRS, _cfg(**{"vision.fiducial.family": "qr"}), 0, SEED_SPACE_EVAL, 0.0)
+    try:
+        R, p = camera_pose(0.0, 0.0, 2.0)
+        assert sim.loop.rendered._roi(R, p) is None
+    finally:
+        sim.close()

@@ -37,8 +37,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from skydock.autonomy.vision.camera import CameraMount, camera_in_deck
+from skydock.autonomy.vision.camera import CameraModel, CameraMount, camera_in_deck
 from skydock.autonomy.vision.detector import FiducialDetector
+from skydock.autonomy.vision.fiducial import marker_corners_M, marker_pose_deck
 from skydock.config import SkydockConfig
 from skydock.rng import RandomSource
 from skydock.sensors.marker import MarkerDetector, MarkerReading
@@ -77,6 +78,9 @@ class RenderedMarkerDetector(MarkerDetector):
             self.threads = max(1, min(os.cpu_count() or 1, 2) if t == 0 else t)
         self.camera = self.renderer.camera
         self.mount = CameraMount.from_config(v.camera, cfg.rigid_world.seated_com_height_m)
+        self.roi_margin = float(v.detector.roi_margin)
+        R_D_M, p_D_M = marker_pose_deck(v.fiducial)
+        self.corners_D = p_D_M + marker_corners_M(v.fiducial.size_m) @ R_D_M.T  # (4, 3) in the deck frame
         self._local = threading.local()
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         # beyond the paper model's decode range no frame is rendered (a 40 m return leg would otherwise be drawn)
@@ -152,6 +156,30 @@ class RenderedMarkerDetector(MarkerDetector):
         p_D = a["p_W_D"][row] + lam * (b["p_W_D"][row] - a["p_W_D"][row])
         return camera_in_deck(R_W_B, p_com, R_W_D, p_D, self.mount)
 
+    def _roi(self, R_D_C: np.ndarray, p_D_C: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The crop (x0, y0, x1, y1) px around the marker's image, or None for the whole frame."""
+        margin = self.roi_margin
+        if margin <= 0.0 or self.root.vision.fiducial.family == "qr":
+            # OpenCV's QR detectors are not crop-invariant (measured: 8 of 40 outcomes differ): whole frames
+            return None
+        corners_C = (R_D_C.T @ (self.corners_D - p_D_C).T).T
+        px = self.camera.project(corners_C)
+        lo, hi = px.min(axis=0), px.max(axis=0)
+        pad = margin * (hi - lo) + 8.0
+        w, h = self.camera.width, self.camera.height
+        x0, y0 = max(0, math.floor(lo[0] - pad[0])), max(0, math.floor(lo[1] - pad[1]))
+        x1, y1 = min(w, math.ceil(hi[0] + pad[0]) + 1), min(h, math.ceil(hi[1] + pad[1]) + 1)
+        if (x1 - x0) * (y1 - y0) >= 0.8 * w * h:  # hardly smaller: read the frame itself
+            return None
+        return x0, y0, x1, y1
+
+    def _crop_camera(self, x0: int, y0: int, w: int, h: int) -> CameraModel:
+        """The camera model of a crop: the same lens with the principal point moved by the crop's origin."""
+        K = self.camera.K.copy()
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        return CameraModel(w, h, K, self.camera.dist)
+
     def _detector(self) -> FiducialDetector:
         det = getattr(self._local, "detector", None)
         if det is None:
@@ -172,7 +200,15 @@ class RenderedMarkerDetector(MarkerDetector):
             image = self.renderer.render(R_D_C, p_D_C, rng=rng, R_D_C_end=R_end, p_D_C_end_m=p_end)
         R_W_B = interpolate_rotation(self._prev["R_W_B"][row], self._now["R_W_B"][row], lam)
         R_W_D = interpolate_rotation(self._prev["R_W_D"][row], self._now["R_W_D"][row], lam)
-        m = self._detector().measure(image, 0.0, R_W_B, self.mount, R_W_D)
+        det = self._detector()
+        roi = self._roi(R_D_C, p_D_C)
+        if roi is not None:
+            x0, y0, x1, y1 = roi
+            image = np.ascontiguousarray(image[y0:y1, x0:x1])
+            det.camera = self._crop_camera(x0, y0, x1 - x0, y1 - y0)
+        else:
+            det.camera = self.camera
+        m = det.measure(image, 0.0, R_W_B, self.mount, R_W_D)
         if not m.valid:
             return False, np.zeros(2), float(m.processing_s), True
         return True, np.asarray(m.e_rel_W_m[:2], dtype=np.float64), float(m.processing_s), True
