@@ -35,7 +35,7 @@ from typing import Any
 from skydock.errors import SkydockError
 
 # Further ``skydock vision`` sub-commands: modules with ``register(sub)`` adding their parser to the group.
-SUBCOMMAND_MODULES: tuple[str, ...] = ("skydock.commands.vision_characterize",)
+SUBCOMMAND_MODULES: tuple[str, ...] = ("skydock.commands.vision_characterize", "skydock.commands.vision_calibrate")
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 COLUMNS = (
