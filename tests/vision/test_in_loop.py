@@ -152,3 +152,27 @@ def test_qr_frames_are_read_whole() -> None:
         assert sim.loop.rendered._roi(R, p) is None
     finally:
         sim.close()
+
+
+def test_a_short_mission_docks_on_rendered_frames_with_the_invariants() -> None:
+    """The mission world's terminal phase on rendered AprilTag frames (with the final approach below 0.35 m)."""
+    from tests.mission.test_mission_e2e import SHORT
+
+    from skydock.autonomy.mission import Phase
+    from skydock.config import load_config
+    from skydock.controllers.registry import make_controller
+    from skydock.mission.campaign import check_invariants, simulate_missions
+
+    cfg = load_config(
+        None,
+        [
+            *SHORT,
+            "sensors.marker.model=rendered",
+            "vision.fiducial.family=apriltag",
+            "autonomy.gate.final_approach_height_m=0.35",
+        ],
+    )
+    (tr,) = simulate_missions(cfg, "near", 1, seed=3, controller=make_controller("teacher", cfg))
+    assert Phase.DESCENT in set(tr.carrier.phase.tolist())  # docked and verified: the stack descends
+    assert int(tr.flags["attempt"][-1]) == 1
+    assert check_invariants(tr, cfg.autonomy.gate.gate_height_m, 0.5, cfg.mission.gate_invariant_allowance_s) == []
