@@ -30,7 +30,6 @@ and their median as the constant bias.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import time
@@ -179,23 +178,18 @@ class FrameRecords:
 
 
 def _photometric_variant(renderer: Any, illumination: float, noise_scale: float, shadow: bool) -> Any:
-    """A shallow copy of ``renderer`` with another illumination, sensor noise and shadow (shares the geometry).
+    """``renderer`` with another illumination, sensor noise and shadow (:meth:`FastRenderer.photometric_variant`).
 
-    Uses the renderer's photometric attributes (``_white_dn``, ``_read_var``, ``_shot_gain``,
-    ``_shadow_u8``); building a renderer per condition would take seconds each.
+    A frame drawn with ``shadow`` gets the child's shadow at ``vision.render.shadow_illumination``
+    (1, the default, is no shadow: set it below 1 to characterise under a shadow).
     """
-    from skydock.vision.render import NOMINAL_WHITE_DN
-
-    for name in ("_white_dn", "_read_var", "_shot_gain", "_shadow_u8"):
-        if not hasattr(renderer, name):  # pragma: no cover - a renderer of another shape
-            raise RuntimeError(f"FastRenderer has no attribute {name}: update skydock.vision.characterize")
     cam = renderer.cfg.vision.camera
-    v = copy.copy(renderer)
-    v._white_dn = NOMINAL_WHITE_DN * illumination
-    v._read_var = (noise_scale * cam.read_noise_dn) ** 2
-    v._shot_gain = noise_scale**2 * cam.shot_noise_gain  # std sqrt(gain s) scales with noise_scale
-    v._shadow_u8 = float(round(255.0 * renderer.cfg.vision.render.shadow_illumination)) if shadow else 255.0
-    return v
+    return renderer.photometric_variant(
+        illumination=illumination,
+        read_noise_dn=noise_scale * cam.read_noise_dn,
+        shot_noise_gain=noise_scale**2 * cam.shot_noise_gain,  # std sqrt(gain s) scales with noise_scale
+        shadow_illumination=renderer.cfg.vision.render.shadow_illumination if shadow else 1.0,
+    )
 
 
 def run_frames(
