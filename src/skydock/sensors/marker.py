@@ -173,17 +173,9 @@ class MarkerDetector:
         if w is None or u is None:
             w = self.rng.standard_normal((M + 1, n, 2), dtype=self.dtype)
             u = self.rng.random((M, n), dtype=self.dtype)
-        # frames j with capture time phase + j / f in (t0, t1] (times since the episode's reset)
-        t1 = (self.steps_since_reset + 1) * dt
-        t0 = t1 - dt
+        t0, t1, j_lo, j_hi = self._interval_frames()
         f, phase = self.frame_rate_hz, self.frame_phase_s
-        j_hi = np.floor((t1 - phase) * f + 1e-9)
-        j_lo = np.floor((t0 - phase) * f + 1e-9) + 1.0
-        slot = self._k % self.depth
-        val = self._val[slot]
-        ok = self._ok[slot]
-        t_cap = self._t_cap[slot]
-        ok[:] = False
+        val, ok, t_cap = self._interval_buffers()
         e_prev = self._e_prev
         fit = self.fitted
         if fit is not None:
@@ -213,6 +205,31 @@ class MarkerDetector:
                 val[seen] = meas[seen]
                 t_cap[seen] = t_j[seen]
                 ok |= seen
+        reading = self._deliver(t1, e_rel_W_m)
+        self.bias_m += self._walk_std * w[M]
+        return reading
+
+    def _interval_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The control interval (t0, t1] that ends now and its frames j_lo..j_hi per row (times since the reset, s).
+
+        Frame j of a row is captured at ``frame_phase_s + j / frame_rate_hz``.
+        """
+        t1 = (self.steps_since_reset + 1) * self.dt
+        t0 = t1 - self.dt
+        f, phase = self.frame_rate_hz, self.frame_phase_s
+        j_hi = np.floor((t1 - phase) * f + 1e-9)
+        j_lo = np.floor((t0 - phase) * f + 1e-9) + 1.0
+        return t0, t1, j_lo, j_hi
+
+    def _interval_buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This interval's ring-buffer slot, emptied: (value (N, 2), valid (N,), capture time (N,)) views."""
+        slot = self._k % self.depth
+        self._ok[slot][:] = False
+        return self._val[slot], self._ok[slot], self._t_cap[slot]
+
+    def _deliver(self, t1: np.ndarray, e_rel_W_m: np.ndarray) -> MarkerReading:
+        """Hand over the frames captured ``latency`` intervals ago and advance the clock to the next interval."""
+        n = self.n
         flat = ((self._k - self.latency_steps) % self.depth) * n + self._rows  # (slot, row) in the flat buffers
         valid = self._ok.reshape(-1)[flat] & (self.steps_since_reset >= self.latency_steps)
         e_xy = self._val.reshape(-1, 2)[flat]
@@ -220,6 +237,5 @@ class MarkerDetector:
         age = np.where(valid, t1 - self._t_cap.reshape(-1)[flat], 0.0)
         self._k += 1
         self.steps_since_reset += 1
-        self.bias_m += self._walk_std * w[M]
         self._e_prev = np.array(e_rel_W_m, dtype=self.dtype, copy=True)
-        return MarkerReading(e_xy_m=e_xy, valid=valid, age_s=age.astype(self.dtype))
+        return MarkerReading(e_xy_m=e_xy.astype(self.dtype, copy=False), valid=valid, age_s=age.astype(self.dtype))

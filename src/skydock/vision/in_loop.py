@@ -246,14 +246,9 @@ class RenderedMarkerDetector(MarkerDetector):
         ``w`` and ``u`` are accepted for the loop's interface and not used.
         """
         n, dt, M = self.n, self.dt, self.slots
-        t1 = (self.steps_since_reset + 1) * dt
-        t0 = t1 - dt
+        t0, t1, j_lo, j_hi = self._interval_frames()
         f, phase = self.frame_rate_hz, self.frame_phase_s
-        j_hi = np.floor((t1 - phase) * f + 1e-9)
-        j_lo = np.floor((t0 - phase) * f + 1e-9) + 1.0
-        slot = self._k % self.depth
-        val, ok, t_cap = self._val[slot], self._ok[slot], self._t_cap[slot]
-        ok[:] = False
+        val, ok, t_cap = self._interval_buffers()
         live = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
         # per row, the frames of this interval newest first: (lam, capture time, frame index); only the newest
         # detected frame of an interval is ever delivered, so older ones are read only while newer ones miss
@@ -282,15 +277,7 @@ class RenderedMarkerDetector(MarkerDetector):
                 # the age counts the detector's time too: fixed (deterministic) or as measured here
                 t_cap[r] = t_det - (proc_s / max(read, 1) if self.processing_s < 0 else self.processing_s)
                 ok[r] = True
-        flat = ((self._k - self.latency_steps) % self.depth) * n + self._rows
-        valid = self._ok.reshape(-1)[flat] & (self.steps_since_reset >= self.latency_steps)
-        e_xy_all = self._val.reshape(-1, 2)[flat]
-        e_xy_all *= valid[:, None]
-        age = np.where(valid, t1 - self._t_cap.reshape(-1)[flat], 0.0)
-        self._k += 1
-        self.steps_since_reset += 1
-        self._e_prev = np.array(e_rel_W_m, dtype=self.dtype, copy=True)
-        return MarkerReading(e_xy_m=e_xy_all.astype(self.dtype), valid=valid, age_s=age.astype(self.dtype))
+        return self._deliver(t1, e_rel_W_m)
 
     def episode_fields(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         """Per-episode camera statistics of ``rows`` (for the episode table)."""
