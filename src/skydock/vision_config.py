@@ -148,7 +148,22 @@ class DetectorConfig:
         "/ 5 / 7 px.",
     )
     apriltag_decimate: float = param(
-        1.0, unit="1", lo=1.0, hi=8.0, doc="pupil-apriltags quad_decimate (1: full resolution, QVGA is small)."
+        2.0,
+        unit="1",
+        lo=1.0,
+        hi=8.0,
+        doc="pupil-apriltags quad_decimate: quads are found on a 2x decimated image and their edges refined at full "
+        "resolution. Measured on noisy QVGA frames (50 per height, tilts up to 10 deg): with quad_sigma 0.8 the same "
+        "50/50 detections and median position error at 1, 2.5 and 3.5 m as full resolution (0.09, 0.23, 0.49 cm), "
+        "5-8x faster (sensor noise makes full-resolution segmentation slow).",
+    )
+    apriltag_quad_sigma: float = param(
+        0.8,
+        unit="px",
+        lo=0.0,
+        hi=5.0,
+        doc="pupil-apriltags quad_sigma: Gaussian blur of the segmentation image against sensor noise (see "
+        "apriltag_decimate; 0: none).",
     )
     qr_require_payload: bool = param(
         True,

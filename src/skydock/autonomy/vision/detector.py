@@ -138,6 +138,7 @@ class FiducialDetector:
                 families="tag36h11",
                 nthreads=1,
                 quad_decimate=vision.detector.apriltag_decimate,
+                quad_sigma=vision.detector.apriltag_quad_sigma,
                 refine_edges=True,
             )
 
