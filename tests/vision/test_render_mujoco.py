@@ -185,6 +185,29 @@ def test_photometry_matches_the_configured_reflectances(apriltag_renderer: Mujoc
     assert img.min() <= 2.0
 
 
+def test_the_child_body_shadows_the_deck_by_the_configured_illumination() -> None:
+    cfg = _cfg("apriltag")
+    cfg = dataclasses.replace(
+        cfg,
+        vision=dataclasses.replace(cfg.vision, render=dataclasses.replace(cfg.vision.render, shadow_illumination=0.5)),
+    )
+    r = _renderer(cfg)
+    try:
+        half_side = 0.5 * marker_image(cfg.vision.fiducial).side_m
+        y_c, h = half_side + 0.08, 0.5  # the camera 0.5 m over bare deck beside the marker, level
+        img = r.render(_camera(0.0, 0.0, 0.0), np.array([0.0, y_c, h])).astype(float)
+    finally:
+        r.close()
+    f, cx, cy = r.camera.K[0, 0], r.camera.K[0, 2], r.camera.K[1, 2]
+    body = child_params(cfg.rigid)
+    half_x = 0.5 * float(body.body_size_m[0])
+    lit = cfg.vision.render.deck_gray * WHITE_DN
+    assert img[round(cy), round(cx)] == pytest.approx(0.5 * lit, abs=1.5)  # under the body box: in its shadow
+    # beside the box (straight-down light: the shadow is the box's footprint), still bare deck
+    beside = half_x + 0.04
+    assert img[round(cy), round(cx + f * beside / h)] == pytest.approx(lit, abs=1.5)
+
+
 def test_no_gl_context_is_one_line_skydock_error(monkeypatch: pytest.MonkeyPatch) -> None:
     def no_context(*_: object, **__: object) -> None:
         raise RuntimeError("Failed to initialize OpenGL\nsecond line")

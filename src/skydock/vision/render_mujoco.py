@@ -8,21 +8,23 @@ carrier and places the child so that its camera has that pose (the mount of
 :class:`~skydock.autonomy.vision.camera.CameraMount`), and returns the frame as grayscale
 uint8, top row first.
 
-Photometry (to match :mod:`skydock.vision.render`): one light without shadows and with an
-ambient term only, and no headlight, specular highlights or reflections, so a surface of
-reflectance r renders at ``r * vision.render.illumination * WHITE_DN`` DN whatever its
-orientation (the fast path's flat exposure); the ground below the deck is a uniform
-``vision.render.background_gray``. Sites (the range-sensor markers) are hidden. Offscreen
+Photometry (to match :mod:`skydock.vision.render`): one directional light straight down and an
+ambient-only headlight (what lights the shadow), no specular highlights or reflections, so a level surface of reflectance r renders at
+``r * vision.render.illumination * WHITE_DN`` DN, and at ``vision.render.shadow_illumination``
+of that in the shadow of the child's body box, the one geom that casts a shadow (as in the fast
+path: the arms', legs' and rotors' thin shadows are left out of both); the ground below the
+deck is a uniform ``vision.render.background_gray``. Sites (the range-sensor markers) are hidden. Offscreen
 OpenGL is EGL (``MUJOCO_GL=egl`` unless set), on Mesa's software rasteriser where there is no GPU.
 
 The camera's intrinsics are ``CameraModel.from_config(vision.camera)``'s K in OpenCV's pixel
 convention (pixel i centred on i): the model sets MuJoCo's principal offset for it, since a
 MuJoCo camera without one has its optical axis at the pixel boundary (W/2, H/2), half a pixel
-right of and below OpenCV's (W/2, H/2).
+left of and above OpenCV's (W/2, H/2).
 """
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -35,6 +37,7 @@ __all__ = ["WHITE_DN", "MujocoCameraRenderer"]
 
 WHITE_DN = 230.0  # a white surface (reflectance 1) at illumination 1, 8-bit digital numbers
 _NEAR_CLIP_M = 0.01  # the camera sees the deck from >= ~0.15 m (seated)
+_SHADOW_HALF_WIDTH_M = 2.0  # shadows are drawn within +-this (x, y) of the deck centre (MuJoCo's shadow map square)
 
 
 def _import_mujoco() -> Any:
@@ -86,21 +89,35 @@ class MujocoCameraRenderer:
             ) from None
 
     def _light(self, m: Any) -> None:
-        """Flat exposure: ambient light only, no shadows, headlight, specularity or reflection; a uniform ground."""
+        """The fast path's exposure: light straight down, the child's body box its only shadow, no highlights.
+
+        MuJoCo's shadow removes all of a light's contribution, its ambient term too, so the shadow's light
+        is the headlight's ambient term: ``headlight ambient = shadow_illumination x level`` and the light's
+        diffuse term the rest (the deck's normal is along the light); no specularity or reflection; a uniform
+        ground.
+        """
+        mujoco = self._mujoco
         r = self.cfg.vision.render
         level = min(1.0, r.illumination * WHITE_DN / 255.0)
-        m.light_castshadow[:] = 0
-        m.light_ambient[:] = level
-        m.light_diffuse[:] = 0.0
+        m.light_dir[:] = (0.0, 0.0, -1.0)
+        m.light_castshadow[:] = r.shadow_illumination < 1.0  # a shadow pass costs ~2x on a software rasteriser
+        m.light_ambient[:] = 0.0
+        m.light_diffuse[:] = level * (1.0 - r.shadow_illumination)
         m.light_specular[:] = 0.0
-        m.vis.headlight.ambient[:] = 0.0
+        m.vis.headlight.ambient[:] = level * r.shadow_illumination
         m.vis.headlight.diffuse[:] = 0.0
         m.vis.headlight.specular[:] = 0.0
         m.mat_specular[:] = 0.0
         m.mat_shininess[:] = 0.0
         m.mat_reflectance[:] = 0.0
-        m.geom_rgba[:, :3] = np.clip(m.geom_rgba[:, :3], 0.0, 1.0)
-        ground = self._mujoco.mj_name2id(m, self._mujoco.mjtObj.mjOBJ_GEOM, "ground")
+        child = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "child0")
+        hub = np.flatnonzero((m.geom_bodyid == child) & (m.geom_type == mujoco.mjtGeom.mjGEOM_BOX))
+        assert hub.size == 1, "the child's one visual box is its body"
+        m.geom_castshadow[:] = 0
+        m.geom_castshadow[hub] = 1
+        m.vis.map.shadowclip = _SHADOW_HALF_WIDTH_M / m.stat.extent  # the square around the deck that has shadows
+        m.vis.quality.shadowsize = max(int(m.vis.quality.shadowsize), 2048)  # 2 mm texels
+        ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
         m.geom_matid[ground] = -1
         m.geom_rgba[ground] = (r.background_gray, r.background_gray, r.background_gray, 1.0)
 
@@ -130,6 +147,10 @@ class MujocoCameraRenderer:
         if renderer is not None:
             renderer.close()
             self._renderer = None
+
+    def __del__(self) -> None:  # free the context before the model (garbage collection's order is arbitrary)
+        with contextlib.suppress(Exception):  # at interpreter shutdown MuJoCo may be gone already
+            self.close()
 
     def __enter__(self) -> MujocoCameraRenderer:
         return self
