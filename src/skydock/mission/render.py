@@ -358,7 +358,7 @@ def build_render_model(cfg: SkydockConfig, width: int, height: int) -> Any:
     is ``NEAR_CLIP_M`` and the shadow map follows the child (:func:`follow_light`).
     """
     mujoco = _import_mujoco()
-    from skydock.sim.rigid.model import build_mjcf
+    from skydock.sim.rigid.model import build_mjcf, mjcf_assets
     from skydock.sim.rigid.vehicles import carrier_params, child_params
 
     options: dict[str, Any] = {}
@@ -375,10 +375,12 @@ def build_render_model(cfg: SkydockConfig, width: int, height: int) -> Any:
         cfg.rigid_world,
         cfg.timing.physics_dt_s,
         visuals=True,
+        vision=cfg.vision,
         **options,
     )
+    assets = mjcf_assets(cfg.vision)  # the deck's fiducial texture
     try:
-        spec = mujoco.MjSpec.from_string(xml)
+        spec = mujoco.MjSpec.from_string(xml, assets=assets)
         spec.add_texture(
             name="render_sky",
             type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
@@ -390,7 +392,7 @@ def build_render_model(cfg: SkydockConfig, width: int, height: int) -> Any:
         )
         model = spec.compile()
     except (AttributeError, TypeError, ValueError):  # older MuJoCo without this MjSpec API: no skybox
-        model = mujoco.MjModel.from_xml_string(xml)
+        model = mujoco.MjModel.from_xml_string(xml, assets=assets)
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), int(width))
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), int(height))
     extent = float(model.stat.extent)
