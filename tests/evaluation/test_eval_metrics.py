@@ -150,3 +150,13 @@ def test_paired_sign_test_p_value_of_a_one_sided_sweep() -> None:
     got = paired_sign_test(np.arange(10.0), np.arange(10.0) + 0.5)
     assert (got["a_lower"], got["b_lower"]) == (10, 0)
     assert got["sign_test_p"] == 2 / 2**10  # both tails of the all-one-sign outcome
+
+
+def test_a_p_value_that_underflows_is_shown_as_a_bound() -> None:
+    from skydock.evaluation.metrics import mcnemar_exact_p
+    from skydock.evaluation.report import fmt_p
+
+    p = mcnemar_exact_p(1568, 61)  # 2 * sum C(1629, i<=61) / 2^1629: below the smallest double
+    assert p == 0.0
+    assert fmt_p(p) == "< 1e-300"
+    assert fmt_p(3.9e-71) == "3.9e-71"

@@ -16,6 +16,7 @@ import numpy as np
 
 from skydock.config import SkydockConfig
 from skydock.evaluation.metrics import controller_metrics, paired_comparison
+from skydock.evaluation.report import fmt_p
 
 __all__ = ["PAPER_SUFFIX", "marker_comparison_section", "marker_model_comparison"]
 
@@ -98,7 +99,7 @@ def marker_comparison_section(comp: Mapping[str, Any]) -> str:
         lines.append(
             f"| {name} | {_pct(ren['success_rate'])} | {_pct(sta['success_rate'])} [{100 * lo:.1f}, {100 * hi:.1f}] | "
             f"{'yes' if r['rendered_within_statistical_ci95'] else 'no'} | {mc['a_only_success']} / {mc['b_only_success']}"
-            f" | {mc['mcnemar_exact_p']:.3g} | {_cm(ren['median_planar_error_m'])} / {_cm(sta['median_planar_error_m'])}"
+            f" | {fmt_p(mc['mcnemar_exact_p'])} | {_cm(ren['median_planar_error_m'])} / {_cm(sta['median_planar_error_m'])}"
             f" | {_s(ren['median_time_to_dock_s'])} / {_s(sta['median_time_to_dock_s'])} | "
             f"{_pct(r['marker_dropout_seen_mean'])} | {'n/a' if ms is None else f'{ms:.2f}'} |"
         )

@@ -637,7 +637,7 @@ def _paired_section(metrics: Mapping[str, Any]) -> str:
             p["b_only_success"],
             p["both_fail"],
             "n/a" if p["success_rate_difference"] is None else f"{100 * p['success_rate_difference']:+.2f}",
-            f"{p['mcnemar_exact_p']:.3g}",
+            fmt_p(p["mcnemar_exact_p"]),
         ]
         for p in pairs
     ]
@@ -656,7 +656,7 @@ def _paired_section(metrics: Mapping[str, Any]) -> str:
             fmt(q["median_b"]),
             fmt(q["median_difference"]),
             f"{q['a_lower']} / {q['b_lower']}",
-            f"{q['sign_test_p']:.3g}",
+            fmt_p(q["sign_test_p"]),
         ]
         for p in pairs
         for key, (title, fmt) in _CONTINUOUS.items()
@@ -682,6 +682,11 @@ def _paired_section(metrics: Mapping[str, Any]) -> str:
             + "\n"
         )
     return text
+
+
+def fmt_p(p: float) -> str:
+    """A p-value for a table: 3 significant digits; one that underflows a double is "< 1e-300"."""
+    return "< 1e-300" if p < 1e-300 else f"{p:.3g}"
 
 
 def _fmt_s(x: float | None) -> str:
