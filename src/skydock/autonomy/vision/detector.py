@@ -98,6 +98,37 @@ def rpy_deg(R: np.ndarray) -> np.ndarray:
     return np.degrees([roll, pitch, yaw])
 
 
+_APRILTAG_CLASS: Any = None
+
+
+def _apriltag_detector_class() -> Any:
+    """``pupil_apriltags.Detector`` with its destructor in the right order.
+
+    pupil-apriltags (1.0.4) frees the tag families before the detector that still points at them,
+    so destroying a detector segfaults now and then (pupil-labs/apriltags#46; the fix of
+    duckietown/lib-dt-apriltags#26): here the detector goes first, then its families.
+    """
+    global _APRILTAG_CLASS
+    if _APRILTAG_CLASS is None:
+        import pupil_apriltags
+
+        class SafeDetector(pupil_apriltags.Detector):
+            def __del__(self) -> None:
+                ptr = getattr(self, "tag_detector_ptr", None)
+                if ptr is None:
+                    return
+                self.tag_detector_ptr = None
+                self.libc.apriltag_detector_destroy.restype = None
+                self.libc.apriltag_detector_destroy(ptr)
+                for family, tf in self.tag_families.items():
+                    destroy = getattr(self.libc, f"{family}_destroy")
+                    destroy.restype = None
+                    destroy(tf)
+
+        _APRILTAG_CLASS = SafeDetector
+    return _APRILTAG_CLASS
+
+
 class FiducialDetector:
     """Finds the configured marker in a frame and estimates its pose with the camera model ``camera``.
 
@@ -131,10 +162,8 @@ class FiducialDetector:
             self._backend = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
             self._cells = int(dictionary.markerSize) + 2
         else:
-            import pupil_apriltags
-
             self._cells = 8  # 6 x 6 data bits in the black border (unused: pupil-apriltags refines its own edges)
-            self._backend = pupil_apriltags.Detector(
+            self._backend = _apriltag_detector_class()(
                 families="tag36h11",
                 nthreads=1,
                 quad_decimate=vision.detector.apriltag_decimate,
