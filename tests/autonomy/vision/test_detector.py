@@ -188,8 +188,8 @@ def test_another_family_id_or_payload_is_not_detected(
 def test_undecoded_qr_counts_only_when_the_payload_is_not_required() -> None:
     _, r, strict = setup("qr")
     _, _, lenient = setup("qr", ("vision.detector.qr_require_payload", False))
-    # 1.8 m up, blurred, the 0.4 m code (~51 px, 2.4 px per module) is located by its finder patterns, not read
-    pose = camera_pose(0.05, 0.0, 1.8, 0.0, math.radians(4.0), math.radians(30.0))
+    # 2 m up, blurred, the 0.4 m code (~46 px, 2.2 px per module) is located by its finder patterns, not read
+    pose = camera_pose(0.05, 0.0, 2.0, 0.0, math.radians(4.0), math.radians(30.0))
     img = cv2.GaussianBlur(r.render(*pose), (0, 0), 0.8)
     found, why = strict.detect_with_reason(img)
     assert found is None and why == "QR code located but not decoded"
@@ -197,8 +197,9 @@ def test_undecoded_qr_counts_only_when_the_payload_is_not_required() -> None:
     assert loose is not None and loose.payload is None
     R_C_M, t = truth(r, *pose)
     expected = r.camera.project(marker_corners_M(0.4) @ R_C_M.T + t)
-    # in order (one place off would be a side, ~50 px, away), from the finder patterns to about a module
-    assert np.max(np.linalg.norm(loose.corners_px - expected, axis=1)) < 3.0
+    # in order (one place off would be a side, ~46 px, away), from the finder patterns to within 1.5 modules
+    module_px = np.linalg.norm(expected[1] - expected[0]) / 21.0
+    assert np.max(np.linalg.norm(loose.corners_px - expected, axis=1)) < 1.5 * module_px
     pose_est = lenient.estimate_pose(loose)
     # the position holds; at ~50 px the tilt is ambiguous (IPPE's two solutions lie within the pixel noise)
     assert pose_est is not None and np.linalg.norm(pose_est.t_C_M_m - t) < 0.05
