@@ -231,7 +231,7 @@ class FiducialDetector:
         located: np.ndarray | None = None
         other: str | None = None
         failure = ""
-        for code in zxingcpp.read_barcodes(gray, formats=zxingcpp.BarcodeFormat.QRCode):
+        for code in zxingcpp.read_barcodes(gray, formats=zxingcpp.BarcodeFormats(zxingcpp.BarcodeFormat.QRCode)):
             if code.text == want:
                 p = code.position
                 corners = np.array(
