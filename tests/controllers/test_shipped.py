@@ -66,3 +66,19 @@ def test_shipped_pd_gains_are_tuned_and_inside_the_search_space() -> None:
         value = getattr(cfg.autonomy.pd, key)
         assert lo <= value <= hi, key
         assert value == pytest.approx(tuning["gains"][key])
+
+
+@pytest.mark.parametrize(
+    "override",
+    [
+        {"sensors.marker.model": "fitted"},
+        {"sensors.marker.fitted_file": "other.json"},
+        {"autonomy.gate.final_approach_height_m": 0.4},
+        {"rigid_world.foot_friction": 0.7},
+    ],
+)
+def test_a_key_off_its_neutral_default_changes_the_training_digest(override: dict) -> None:
+    """Neutral defaults leave the digest alone (the shipped files stay comparable); any other value does not."""
+    from skydock.config import with_overrides
+
+    assert training_config_digest(with_overrides(SkydockConfig(), override)) != training_config_digest(SkydockConfig())

@@ -106,16 +106,39 @@ DIGEST_EXCLUDED_PREFIXES = (
 )
 
 
+# Keys added after the shipped policies were trained whose defaults pose exactly the problem they were trained on
+# (the paper's marker model, no final approach: paper-model episodes are byte-identical): they enter the digest only
+# when set to another value, so adding a key with a neutral default does not make every artifact look stale.
+DIGEST_NEUTRAL_DEFAULTS: dict[str, Any] = {
+    "sensors.marker.model": "paper",
+    "sensors.marker.fitted_file": "",
+    "autonomy.gate.final_approach_height_m": 0.0,
+}
+# Keys removed since the shipped policies were trained that never changed training (the child camera's field of
+# view: visual only, now vision.camera.fovy_deg), as (key, last value, the key it followed): their lines stay in
+# the digest until the artifacts are next retrained (make ship), so that an unchanged problem keeps its digest.
+DIGEST_REMOVED_KEYS: tuple[tuple[str, Any, str], ...] = (
+    ("rigid_world.camera_fovy_deg", 70.0, "rigid_world.foot_friction"),
+)
+
+
 def training_config_digest(cfg: SkydockConfig) -> str:
-    """Digest of the :data:`TRAINING_SECTIONS` of the config (less :data:`DIGEST_EXCLUDED_PREFIXES`):
-    equal digests, same training problem."""
+    """Digest of the :data:`TRAINING_SECTIONS` of the config (less :data:`DIGEST_EXCLUDED_PREFIXES`, with
+    :data:`DIGEST_NEUTRAL_DEFAULTS` and :data:`DIGEST_REMOVED_KEYS`): equal digests, same training problem."""
     from skydock.config_base import iter_params
 
+    removed_after = {after: (key, value) for key, value, after in DIGEST_REMOVED_KEYS}
     h = hashlib.sha256()
     for name in TRAINING_SECTIONS:
         for key, _f, value in iter_params(getattr(cfg, name), f"{name}."):
-            if not key.startswith(DIGEST_EXCLUDED_PREFIXES):
-                h.update(f"{key}={value!r}\n".encode())
+            if key.startswith(DIGEST_EXCLUDED_PREFIXES):
+                continue
+            if key in DIGEST_NEUTRAL_DEFAULTS and value == DIGEST_NEUTRAL_DEFAULTS[key]:
+                continue
+            h.update(f"{key}={value!r}\n".encode())
+            if key in removed_after:
+                old_key, old_value = removed_after[key]
+                h.update(f"{old_key}={old_value!r}\n".encode())
     return h.hexdigest()[:16]
 
 
