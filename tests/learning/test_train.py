@@ -154,8 +154,14 @@ def test_pd_tuning_runs_and_gains_round_trip(tmp_path: Path) -> None:
 def test_tune_pd_progress_bar_per_trial(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     """Forced bars (SKYDOCK_PROGRESS=1) go to stderr, one step per trial; not forced (pytest's stderr is no
     terminal): nothing."""
-    from skydock.learning.tune_pd import tune_pd
+    import functools
 
+    import skydock.learning.tune_pd as tune_pd_module
+    from skydock.learning.tune_pd import tune_pd
+    from skydock.progress import progress_bar
+
+    # every update drawn (tqdm's 0.5 s throttle would make the last one depend on the machine's speed)
+    monkeypatch.setattr(tune_pd_module, "progress_bar", functools.partial(progress_bar, mininterval=0))
     monkeypatch.setenv("SKYDOCK_PROGRESS", "1")
     cfg = with_overrides(
         SkydockConfig(), {"tuning.trials": 3, "tuning.episodes_per_trial": 4, "tuning.world": "terminal"}
@@ -173,9 +179,15 @@ def test_training_progress_bars_warm_start_then_ppo(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A warm-start bar (rollout batches, critic, checkpoint 0), then a PPO bar per update, on stderr."""
+    import functools
+
+    import skydock.learning.train as train_module
     from skydock.learning.bc import warm_start_steps
     from skydock.learning.train import train
+    from skydock.progress import progress_bar
 
+    # every update drawn (tqdm's 0.5 s throttle would make the last one depend on the machine's speed)
+    monkeypatch.setattr(train_module, "progress_bar", functools.partial(progress_bar, mininterval=0))
     monkeypatch.setenv("SKYDOCK_PROGRESS", "1")
     tcfg = tiny_cfg()
     train(tcfg, None, progress=True)
