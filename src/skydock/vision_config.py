@@ -157,6 +157,13 @@ class DetectorConfig:
         "50/50 detections and median position error at 1, 2.5 and 3.5 m as full resolution (0.09, 0.23, 0.49 cm), "
         "5-8x faster (sensor noise makes full-resolution segmentation slow).",
     )
+    apriltag_full_resolution_pass: bool = param(
+        True,
+        unit="-",
+        doc="AprilTag: after the decimated pass finds the tag, read it again at full resolution in the crop around "
+        "it for the corners (median rotation error at 1 m on near-frontal noisy QVGA frames 0.75 instead of 1.04 deg; "
+        "detection 6.8 instead of 3.4 ms a frame).",
+    )
     apriltag_quad_sigma: float = param(
         0.8,
         unit="px",

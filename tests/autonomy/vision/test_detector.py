@@ -62,7 +62,7 @@ KNOWN_POSE = camera_pose(0.06, -0.04, 1.0, math.radians(10.0), 0.0, math.radians
 
 
 @pytest.mark.parametrize("family", FAMILIES)
-def test_known_pose_gives_the_marker_and_its_pose_within_1cm_and_1p5deg(family: str) -> None:
+def test_known_pose_gives_the_marker_and_its_pose_within_1cm_and_1deg(family: str) -> None:
     cfg, r, det = setup(family)
     img = r.render(*KNOWN_POSE)  # no sensor noise: one pose; the noisy median is the next test
     found = det.detect(img)
@@ -75,9 +75,7 @@ def test_known_pose_gives_the_marker_and_its_pose_within_1cm_and_1p5deg(family: 
     assert pose is not None
     R_true, t_true = truth(r, *KNOWN_POSE)
     assert np.linalg.norm(pose.t_C_M_m - t_true) < 0.01
-    # one tilted frame: the 1 deg is a median (next test); four corners of a ~90 px tag constrain the tilt
-    # to ~1-2 deg per frame (measured p90 at 1 m: 2.3 deg for AprilTag at the default 2x quad decimation)
-    assert rotation_error_deg(pose.R_C_M, R_true) < 1.5
+    assert rotation_error_deg(pose.R_C_M, R_true) < 1.0
     assert pose.reprojection_px <= cfg.vision.detector.max_reprojection_px
 
 

@@ -171,6 +171,15 @@ class FiducialDetector:
                 quad_sigma=vision.detector.apriltag_quad_sigma,
                 refine_edges=True,
             )
+            self._apriltag_full: Any = None
+            if vision.detector.apriltag_full_resolution_pass and vision.detector.apriltag_decimate > 1.0:
+                self._apriltag_full = _apriltag_detector_class()(
+                    families="tag36h11",
+                    nthreads=1,
+                    quad_decimate=1.0,
+                    quad_sigma=vision.detector.apriltag_quad_sigma,
+                    refine_edges=True,
+                )
 
     # ------------------------------------------------------------------ frames
 
@@ -285,7 +294,28 @@ class FiducialDetector:
         best = max(ours, key=lambda d: d.decision_margin)
         # pupil-apriltags puts the origin at the top-left pixel's outer corner, OpenCV at its centre
         corners = np.asarray(best.corners, dtype=np.float64).reshape(4, 2)[_APRILTAG_ORDER] - 0.5
+        if self._apriltag_full is not None:
+            corners = self._apriltag_full_resolution(gray, corners, want)
         return Detection("apriltag", want, None, corners), ""
+
+    def _apriltag_full_resolution(self, gray: np.ndarray, corners: np.ndarray, want: int) -> np.ndarray:
+        """The tag found on the decimated image, read again at full resolution in the crop around it.
+
+        The decimated pass finds the tag fast; the full-resolution pass on the crop (30 % of the tag's
+        extent plus 8 px around it) gives the tilt: median rotation error at 1 m 0.75 instead of 1.04 deg
+        on near-frontal noisy QVGA frames, 6.8 instead of 3.4 ms a frame. The decimated corners stay
+        when the second pass does not find the tag.
+        """
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        pad = 0.3 * (hi - lo) + 8.0
+        x0, y0 = (max(0, int(v)) for v in lo - pad)
+        x1, y1 = min(gray.shape[1], int(hi[0] + pad[0]) + 1), min(gray.shape[0], int(hi[1] + pad[1]) + 1)
+        found = self._apriltag_full.detect(np.ascontiguousarray(gray[y0:y1, x0:x1]))
+        ours = [d for d in found if d.tag_id == want and d.hamming == 0]
+        if not ours:
+            return corners
+        best = max(ours, key=lambda d: d.decision_margin)
+        return np.asarray(best.corners, dtype=np.float64).reshape(4, 2)[_APRILTAG_ORDER] - 0.5 + np.array([x0, y0])
 
     def _refine_qr(self, gray: np.ndarray, det: Detection) -> Detection:
         """QR: the 12 outer corners of the three finder patterns refined, the symbol corners from their homography.
