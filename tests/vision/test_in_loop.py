@@ -9,7 +9,8 @@ from skydock.config import SkydockConfig, with_overrides
 from skydock.errors import SkydockError
 from skydock.rng import SEED_SPACE_EVAL
 from skydock.sim.worlds import make_world
-from skydock.vision.in_loop import RenderedMarkerDetector, interpolate_rotation
+from skydock.vision.in_loop import RenderedMarkerDetector
+from skydock.vision.render import interpolate_rotation
 
 PAIRS = 4
 STEPS = 30

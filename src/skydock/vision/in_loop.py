@@ -34,7 +34,6 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-import cv2
 import numpy as np
 
 from skydock.autonomy.vision.camera import CameraModel, CameraMount, camera_in_deck
@@ -43,15 +42,9 @@ from skydock.autonomy.vision.fiducial import marker_corners_M, marker_pose_deck
 from skydock.config import SkydockConfig
 from skydock.rng import RandomSource
 from skydock.sensors.marker import MarkerDetector, MarkerReading
+from skydock.vision.render import interpolate_rotation
 
-__all__ = ["RenderedMarkerDetector", "interpolate_rotation"]
-
-
-def interpolate_rotation(R0: np.ndarray, R1: np.ndarray, lam: float) -> np.ndarray:
-    """The rotation a fraction ``lam`` along the geodesic from ``R0`` to ``R1`` (3, 3)."""
-    rvec, _ = cv2.Rodrigues(R0.T @ R1)
-    step, _ = cv2.Rodrigues(lam * rvec)
-    return R0 @ step
+__all__ = ["RenderedMarkerDetector"]
 
 
 class RenderedMarkerDetector(MarkerDetector):
@@ -147,14 +140,16 @@ class RenderedMarkerDetector(MarkerDetector):
 
     # ------------------------------------------------------------------ frames
 
-    def _pose_at(self, row: int, lam: float) -> tuple[np.ndarray, np.ndarray]:
-        """The camera's pose in the deck frame a fraction ``lam`` (0..1) into the interval (R_D_C, p_D_C)."""
+    def _pose_at(self, row: int, lam: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Poses a fraction ``lam`` (0..1) into the interval: the camera in the deck frame (R_D_C, p_D_C) and the
+        child and deck attitudes in the world (R_W_B, R_W_D) they come from."""
         a, b = self._prev, self._now
         R_W_B = interpolate_rotation(a["R_W_B"][row], b["R_W_B"][row], lam)
         R_W_D = interpolate_rotation(a["R_W_D"][row], b["R_W_D"][row], lam)
         p_com = a["p_W_com"][row] + lam * (b["p_W_com"][row] - a["p_W_com"][row])
         p_D = a["p_W_D"][row] + lam * (b["p_W_D"][row] - a["p_W_D"][row])
-        return camera_in_deck(R_W_B, p_com, R_W_D, p_D, self.mount)
+        R_D_C, p_D_C = camera_in_deck(R_W_B, p_com, R_W_D, p_D, self.mount)
+        return R_D_C, p_D_C, R_W_B, R_W_D
 
     def _roi(self, R_D_C: np.ndarray, p_D_C: np.ndarray) -> tuple[int, int, int, int] | None:
         """The crop (x0, y0, x1, y1) px around the marker's image, or None for the whole frame."""
@@ -188,18 +183,16 @@ class RenderedMarkerDetector(MarkerDetector):
 
     def _frame(self, row: int, lam: float, frame_index: int) -> tuple[bool, np.ndarray, float, bool]:
         """Render and read one frame of ``row`` at ``lam``: (detected, e_xy (2,), processing s, possibly in view)."""
-        R_D_C, p_D_C = self._pose_at(row, lam)
+        R_D_C, p_D_C, R_W_B, R_W_D = self._pose_at(row, lam)
         if float(p_D_C @ p_D_C) > self.max_range2 or not self.renderer.marker_in_frame(R_D_C, p_D_C):
             return False, np.zeros(2), 0.0, False
         lam_end = min(1.0, lam + self.exposure_s / self.dt)
-        R_end, p_end = self._pose_at(row, lam_end) if lam_end > lam else (None, None)
+        R_end, p_end = self._pose_at(row, lam_end)[:2] if lam_end > lam else (None, None)
         rng = np.random.default_rng([*(int(x) for x in self.camera_seed[row]), int(frame_index)])
         if R_end is None:
             image = self.renderer.render(R_D_C, p_D_C, rng=rng)
         else:
             image = self.renderer.render(R_D_C, p_D_C, rng=rng, R_D_C_end=R_end, p_D_C_end_m=p_end)
-        R_W_B = interpolate_rotation(self._prev["R_W_B"][row], self._now["R_W_B"][row], lam)
-        R_W_D = interpolate_rotation(self._prev["R_W_D"][row], self._now["R_W_D"][row], lam)
         det = self._detector()
         roi = self._roi(R_D_C, p_D_C)
         if roi is not None:

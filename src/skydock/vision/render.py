@@ -119,7 +119,7 @@ def _adjugate(M: np.ndarray) -> np.ndarray:
     )
 
 
-def _interpolate_rotation(R0: np.ndarray, R1: np.ndarray, lam: float) -> np.ndarray:
+def interpolate_rotation(R0: np.ndarray, R1: np.ndarray, lam: float) -> np.ndarray:
     """The rotation a fraction ``lam`` along the geodesic from ``R0`` to ``R1`` (slerp)."""
     rvec, _ = cv2.Rodrigues(R0.T @ R1)
     step, _ = cv2.Rodrigues(lam * rvec)
@@ -569,7 +569,7 @@ class FastRenderer:
             n, R_mid, p_mid = 1, R0, p0
         else:
             n = self._blur_samples
-            R_mid, p_mid = _interpolate_rotation(R0, R1, 0.5), 0.5 * (p0 + p1)
+            R_mid, p_mid = interpolate_rotation(R0, R1, 0.5), 0.5 * (p0 + p1)
         level = self._level(self._marker_homography(R_mid, p_mid)) if p_mid[2] > 0.0 else 0
         shift: np.ndarray | None = None
         if n > 1 and R1 is not None and p1 is not None:
@@ -595,7 +595,7 @@ class FastRenderer:
             return np.multiply(deck, light, dtype=np.float32), 1.0 / (255.0 * 255.0)
         assert R1 is not None and p1 is not None
         fractions = (np.arange(n) + 0.5) / n
-        poses = [(_interpolate_rotation(R0, R1, float(s)), p0 + float(s) * (p1 - p0)) for s in fractions]
+        poses = [(interpolate_rotation(R0, R1, float(s)), p0 + float(s) * (p1 - p0)) for s in fractions]
         samples = [self._deck_sample(R, p, level)[:2] for R, p in poses]
         shaded = any(light is not None for _, light in samples)
         w, h = self._canvas_size
