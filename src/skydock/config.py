@@ -34,6 +34,7 @@ from skydock.config_base import (
     section,
     validate_section,
 )
+from skydock.deploy.config import DeployConfig
 from skydock.errors import ConfigError
 from skydock.evaluation.failure_classes import FailureClassConfig
 from skydock.fieldlog.config import FieldLogConfig
@@ -1064,6 +1065,7 @@ class SkydockConfig:
     rigid_world: RigidWorldConfig = section(RigidWorldConfig)
     mission: MissionConfig = section(MissionConfig)
     vision: VisionConfig = section(VisionConfig)
+    deploy: DeployConfig = section(DeployConfig)
 
     def __post_init__(self) -> None:
         validate_section(self.vehicles, "vehicles.")  # the source of the derived leaves, checked first
