@@ -42,6 +42,9 @@ CHILD_IDLE, CHILD_VELOCITY, CHILD_POLICY = 0, 1, 2
 PREFLIGHT_S = 1.0  # on the ground before the takeoff command
 LANDED_AGL_M = 0.2  # deck height above its resting height below which a still carrier counts as landed
 _TERMINAL_SIDE = (Phase.TERMINAL, Phase.VERIFY)
+# "both": one supervisor decides for both vehicles (the simulators); "carrier" / "child": one per vehicle's
+# companion, each deciding its own vehicle's transitions and following the other's phase from the link
+ROLES = ("both", "carrier", "child")
 
 
 @dataclass
@@ -144,7 +147,11 @@ class MissionSupervisor:
         bearing_rad: np.ndarray,
         scale: np.ndarray,
         start_deck_W: np.ndarray,
+        role: str = "both",
     ) -> None:
+        if role not in ROLES:
+            raise ValueError(f"role {role!r} is not one of {', '.join(ROLES)}")
+        self.role = role
         self.n, self.cfg, self.geo, self.dt = n, cfg, geometry, dt_s
         self.scenario_name = scenario
         self.sc: ScenarioConfig = cfg.scenario(scenario)
@@ -171,6 +178,49 @@ class MissionSupervisor:
         self.q_child = np.zeros(n, dtype=bool)
         self.q_carrier = np.zeros(n, dtype=bool)
         self.q_dock = np.zeros(n, dtype=bool)
+        self.peer_q = np.zeros(n, dtype=bool)  # the other vehicle's docking confirmation (one-role supervisors)
+
+    # ------------------------------------------------------------------ one vehicle's role
+
+    def set_peer(self, phase: np.ndarray, q: np.ndarray, t_s: float) -> None:
+        """The other vehicle's phase and docking confirmation as its newest accepted link state reports them.
+
+        Only for a one-role supervisor (``role`` carrier or child, one per vehicle's companion): the other
+        vehicle decides its own transitions; this one follows them (:meth:`_follow_carrier`,
+        :meth:`_follow_child`). A phase change is logged as the peer's transition at ``t_s``.
+        """
+        if self.role == "both":
+            raise ValueError("set_peer: a supervisor of both vehicles has no peer")
+        peer, vehicle = (self.phase_C, "child") if self.role == "carrier" else (self.phase_M, "carrier")
+        enter = self.t_enter_C if self.role == "carrier" else self.t_enter_M
+        new = np.asarray(phase, dtype=np.int64)
+        for i in np.flatnonzero(new != peer):
+            self.transitions.append(Transition(t_s, int(i), vehicle, Phase(int(peer[i])), Phase(int(new[i])), "link"))
+            peer[i] = new[i]
+            enter[i] = t_s
+        self.peer_q = np.asarray(q, dtype=bool).copy()
+
+    def _follow_carrier(self, pM_hat: np.ndarray, t: float) -> None:
+        """Child role: the transitions the carrier decides for both vehicles (takeoff, release, landed)."""
+        PM, PC = self.phase_M, self.phase_C
+        self._go((PC == Phase.GROUND) & (PM == Phase.TAKEOFF), "child", Phase.TAKEOFF, "carried: stack takeoff", t)
+        release = (PC == Phase.TAKEOFF) & (PM == Phase.RELEASE)
+        if release.any():
+            self.release_deck_W[release] = pM_hat[release]
+            self.t_release[release] = t
+            self._go(release, "child", Phase.RELEASE, "release commanded: arm and spool up", t)
+        self._go((PC == Phase.DESCENT) & (PM == Phase.LANDED), "child", Phase.LANDED, "stack landed", t)
+
+    def _follow_child(self, t: float) -> None:
+        """Carrier role: the transitions the child decides for both vehicles."""
+        PM, PC = self.phase_M, self.phase_C
+        clear = (PM == Phase.RELEASE) & (PC == Phase.SORTIE)
+        self._go(clear, "carrier", Phase.SORTIE, "child clear: carrier path", t)
+        self._go((PM == Phase.TERMINAL) & (PC == Phase.VERIFY), "carrier", Phase.VERIFY, "child reports touchdown", t)
+        self._go((PM == Phase.VERIFY) & (PC == Phase.ABORT_CLIMB), "carrier", Phase.TERMINAL, "child aborted: hold", t)
+        accepted = (PM == Phase.VERIFY) & (PC == Phase.DESCENT)
+        self._go(accepted, "carrier", Phase.DESCENT, "the child accepted the recovery: coupled descent", t)
+        self._go(PC == Phase.SAFE_HOLD, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
 
     # ------------------------------------------------------------------ helpers
 
@@ -184,7 +234,13 @@ class MissionSupervisor:
         return _Route(points=offsets, count=np.full(self.n, k), index=np.zeros(self.n, dtype=np.int64))
 
     def _go(self, rows: np.ndarray, vehicle: str, dst: Phase, reason: str, t: float) -> None:
-        """Move ``rows`` (bool mask) of ``vehicle`` to ``dst``, logging each transition."""
+        """Move ``rows`` (bool mask) of ``vehicle`` to ``dst``, logging each transition.
+
+        A one-role supervisor moves only its own vehicle: the other's phase is its own decision and
+        arrives over the link (:meth:`set_peer`).
+        """
+        if self.role != "both" and vehicle != self.role:
+            return
         phase = self.phase_M if vehicle == "carrier" else self.phase_C
         enter = self.t_enter_M if vehicle == "carrier" else self.t_enter_C
         for i in np.flatnonzero(rows):
@@ -215,51 +271,57 @@ class MissionSupervisor:
         standoff = pM_hat + np.array([0.0, 0.0, c.standoff_height_m])
         v_rel_z_C = inp.v_C[:, 2] - vM_hat[:, 2]
 
+        if self.role == "child":
+            self._follow_carrier(pM_hat, t)
+        elif self.role == "carrier":
+            self._follow_child(t)
+
         # ---------------------------------------------------------------- carrier
         PM = self.phase_M
-        start = (PM == Phase.GROUND) & (t >= PREFLIGHT_S)
-        self._go(start, "carrier", Phase.TAKEOFF, "preflight complete: takeoff with the child seated", t)
-        self._go(start & (self.phase_C == Phase.GROUND), "child", Phase.TAKEOFF, "carried: stack takeoff", t)
-        self.v_ff_M[:] = 0.0
-        climbing = PM == Phase.TAKEOFF
-        if climbing.any():
-            target_z = self.start_deck_W[:, 2] + c.deploy_altitude_m  # AGL from the take-off level, as logged
-            dz = np.clip(target_z - self.p_ref_M[:, 2], 0.0, c.takeoff_speed_m_s * dt)
-            self.p_ref_M[climbing, 2] += dz[climbing]
-            self.v_ff_M[climbing, 2] = dz[climbing] / dt
-            reached = climbing & (dz <= 1e-9) & np.isnan(self.t_at_altitude)
-            self.t_at_altitude[reached] = t
-            ready = (
-                climbing
-                & (t - np.nan_to_num(self.t_at_altitude, nan=np.inf) >= c.settle_s)
-                & (np.abs(inp.p_M[:, 2] - target_z) < 0.25)
-                & (np.linalg.norm(inp.v_M, axis=1) < 0.3)
-            )
-            if ready.any():
-                self.release_deck_W[ready] = inp.p_M[ready]
-                self.t_release[ready] = t
-                self._go(ready, "carrier", Phase.RELEASE, "at the deployment altitude, hover settled", t)
-                self._go(ready, "child", Phase.RELEASE, "release commanded: arm and spool up", t)
-        moving = PM == Phase.SORTIE
-        if moving.any():
-            go_rows = moving & (t - self.t_release >= self.sc.carrier_path_delay_s)
-            self._follow_path(go_rows)
-        descending = PM == Phase.DESCENT
-        if descending.any():
-            agl = inp.p_M[:, 2] - c.ground_altitude_m - geo.deck_agl_landed_m
-            rate = np.where(agl < 0.6, 0.25 * c.descent_speed_m_s, c.descent_speed_m_s)
-            floor = c.ground_altitude_m + geo.deck_agl_landed_m - 0.1
-            new_z = np.maximum(self.p_ref_M[:, 2] - rate * dt, floor)
-            self.v_ff_M[descending, 2] = (new_z[descending] - self.p_ref_M[descending, 2]) / dt
-            self.p_ref_M[descending, 2] = new_z[descending]
-            # land detector: near the ground (RTK noise, a gear foot lifted by the wind lean) and not moving
-            still = descending & (agl < LANDED_AGL_M) & (np.abs(inp.v_M[:, 2]) < 0.15)
-            self.t_still_ground[descending & ~still] = np.nan
-            first = still & np.isnan(self.t_still_ground)
-            self.t_still_ground[first] = t
-            landed = still & (t - self.t_still_ground >= 1.0)
-            self._go(landed, "carrier", Phase.LANDED, "touchdown: on the ground and still for 1 s", t)
-            self._go(landed & (self.phase_C == Phase.DESCENT), "child", Phase.LANDED, "stack landed", t)
+        if self.role != "child":
+            start = (PM == Phase.GROUND) & (t >= PREFLIGHT_S)
+            self._go(start, "carrier", Phase.TAKEOFF, "preflight complete: takeoff with the child seated", t)
+            self._go(start & (self.phase_C == Phase.GROUND), "child", Phase.TAKEOFF, "carried: stack takeoff", t)
+            self.v_ff_M[:] = 0.0
+            climbing = PM == Phase.TAKEOFF
+            if climbing.any():
+                target_z = self.start_deck_W[:, 2] + c.deploy_altitude_m  # AGL from the take-off level, as logged
+                dz = np.clip(target_z - self.p_ref_M[:, 2], 0.0, c.takeoff_speed_m_s * dt)
+                self.p_ref_M[climbing, 2] += dz[climbing]
+                self.v_ff_M[climbing, 2] = dz[climbing] / dt
+                reached = climbing & (dz <= 1e-9) & np.isnan(self.t_at_altitude)
+                self.t_at_altitude[reached] = t
+                ready = (
+                    climbing
+                    & (t - np.nan_to_num(self.t_at_altitude, nan=np.inf) >= c.settle_s)
+                    & (np.abs(inp.p_M[:, 2] - target_z) < 0.25)
+                    & (np.linalg.norm(inp.v_M, axis=1) < 0.3)
+                )
+                if ready.any():
+                    self.release_deck_W[ready] = inp.p_M[ready]
+                    self.t_release[ready] = t
+                    self._go(ready, "carrier", Phase.RELEASE, "at the deployment altitude, hover settled", t)
+                    self._go(ready, "child", Phase.RELEASE, "release commanded: arm and spool up", t)
+            moving = PM == Phase.SORTIE
+            if moving.any():
+                go_rows = moving & (t - self.t_release >= self.sc.carrier_path_delay_s)
+                self._follow_path(go_rows)
+            descending = PM == Phase.DESCENT
+            if descending.any():
+                agl = inp.p_M[:, 2] - c.ground_altitude_m - geo.deck_agl_landed_m
+                rate = np.where(agl < 0.6, 0.25 * c.descent_speed_m_s, c.descent_speed_m_s)
+                floor = c.ground_altitude_m + geo.deck_agl_landed_m - 0.1
+                new_z = np.maximum(self.p_ref_M[:, 2] - rate * dt, floor)
+                self.v_ff_M[descending, 2] = (new_z[descending] - self.p_ref_M[descending, 2]) / dt
+                self.p_ref_M[descending, 2] = new_z[descending]
+                # land detector: near the ground (RTK noise, a gear foot lifted by the wind lean) and not moving
+                still = descending & (agl < LANDED_AGL_M) & (np.abs(inp.v_M[:, 2]) < 0.15)
+                self.t_still_ground[descending & ~still] = np.nan
+                first = still & np.isnan(self.t_still_ground)
+                self.t_still_ground[first] = t
+                landed = still & (t - self.t_still_ground >= 1.0)
+                self._go(landed, "carrier", Phase.LANDED, "touchdown: on the ground and still for 1 s", t)
+                self._go(landed & (self.phase_C == Phase.DESCENT), "child", Phase.LANDED, "stack landed", t)
 
         # ---------------------------------------------------------------- child
         # masks from the phases at the start of the child's turn: one transition per row and step
@@ -271,162 +333,176 @@ class MissionSupervisor:
         terminal_start = np.zeros(n, dtype=bool)
         t_in = t - self.t_enter_C
 
-        rel = PC == Phase.RELEASE
-        if rel.any():
-            spool = rel & (t_in < c.spool_up_s)
-            climb = rel & ~spool
-            mode[rel] = CHILD_VELOCITY
-            v_ref[rel] = vM_hat[rel]
-            v_ref[climb, 2] += c.clear_speed_m_s
-            latch_open[climb] = True
-            clear = climb & (inp.p_C[:, 2] - pM_hat[:, 2] >= c.clear_height_m)
-            if clear.any():
-                self._go(clear, "child", Phase.SORTIE, f"clear of the deck by {c.clear_height_m:g} m", t)
-                self._go(clear & (PM == Phase.RELEASE), "carrier", Phase.SORTIE, "child clear: carrier path", t)
-                self.loiter_left[clear] = self.sc.loiter_s
-        sortie = PC == Phase.SORTIE
-        if sortie.any():
-            rows = np.flatnonzero(sortie)
-            k = self.sortie.index[rows]
-            target = self.release_deck_W[rows] + self.sortie.points[rows, k]
-            v_ref[rows] = self._goto(inp.p_C[rows], target, np.zeros((rows.size, 3)))
-            mode[rows] = CHILD_VELOCITY
-            latch_open[rows] = True
-            there = self._at(inp.p_C[rows], target, c.waypoint_radius_m)
-            self.loiter_left[rows[there]] -= dt
-            done_wp = rows[there & (self.loiter_left[rows] <= 0.0)]
-            self.sortie.index[done_wp] += 1
-            self.loiter_left[done_wp] = self.sc.loiter_s
-            finished = np.zeros(n, dtype=bool)
-            finished[done_wp[self.sortie.index[done_wp] >= self.sortie.count[done_wp]]] = True
-            self.sortie.index[finished] = self.sortie.count[finished] - 1
-            self._go(finished, "child", Phase.RETURN, "sortie complete: return to the carrier's broadcast state", t)
+        if self.role != "carrier":
+            rel = PC == Phase.RELEASE
+            if rel.any():
+                spool = rel & (t_in < c.spool_up_s)
+                climb = rel & ~spool
+                mode[rel] = CHILD_VELOCITY
+                v_ref[rel] = vM_hat[rel]
+                v_ref[climb, 2] += c.clear_speed_m_s
+                latch_open[climb] = True
+                clear = climb & (inp.p_C[:, 2] - pM_hat[:, 2] >= c.clear_height_m)
+                if clear.any():
+                    self._go(clear, "child", Phase.SORTIE, f"clear of the deck by {c.clear_height_m:g} m", t)
+                    self._go(clear & (PM == Phase.RELEASE), "carrier", Phase.SORTIE, "child clear: carrier path", t)
+                    self.loiter_left[clear] = self.sc.loiter_s
+            sortie = PC == Phase.SORTIE
+            if sortie.any():
+                rows = np.flatnonzero(sortie)
+                k = self.sortie.index[rows]
+                target = self.release_deck_W[rows] + self.sortie.points[rows, k]
+                v_ref[rows] = self._goto(inp.p_C[rows], target, np.zeros((rows.size, 3)))
+                mode[rows] = CHILD_VELOCITY
+                latch_open[rows] = True
+                there = self._at(inp.p_C[rows], target, c.waypoint_radius_m)
+                self.loiter_left[rows[there]] -= dt
+                done_wp = rows[there & (self.loiter_left[rows] <= 0.0)]
+                self.sortie.index[done_wp] += 1
+                self.loiter_left[done_wp] = self.sc.loiter_s
+                finished = np.zeros(n, dtype=bool)
+                finished[done_wp[self.sortie.index[done_wp] >= self.sortie.count[done_wp]]] = True
+                self.sortie.index[finished] = self.sortie.count[finished] - 1
+                self._go(finished, "child", Phase.RETURN, "sortie complete: return to the carrier's broadcast state", t)
 
-        ret = PC == Phase.RETURN
-        lost = ret & ~link_C
-        self._enter_link_hold(lost, inp, t, "telemetry lost during the return")
-        ret &= ~lost
-        if ret.any():
-            mode[ret] = CHILD_VELOCITY
-            latch_open[ret] = True
-            v_ref[ret] = self._goto(inp.p_C[ret], standoff[ret], vM_hat[ret])
-            ready = ret & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
-            # a return after a link hold resumes the attempts already made: the limit counts them all
-            exhausted = ready & (self.attempts > c.max_retries)
-            self._go(
-                exhausted,
-                "child",
-                Phase.SAFE_HOLD,
-                f"{int(c.max_retries) + 1} attempt{'s' if c.max_retries else ''} failed: safe hold",
-                t,
+            ret = PC == Phase.RETURN
+            lost = ret & ~link_C
+            self._enter_link_hold(lost, inp, t, "telemetry lost during the return")
+            ret &= ~lost
+            if ret.any():
+                mode[ret] = CHILD_VELOCITY
+                latch_open[ret] = True
+                v_ref[ret] = self._goto(inp.p_C[ret], standoff[ret], vM_hat[ret])
+                ready = ret & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
+                # a return after a link hold resumes the attempts already made: the limit counts them all
+                exhausted = ready & (self.attempts > c.max_retries)
+                self._go(
+                    exhausted,
+                    "child",
+                    Phase.SAFE_HOLD,
+                    f"{int(c.max_retries) + 1} attempt{'s' if c.max_retries else ''} failed: safe hold",
+                    t,
+                )
+                self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
+                arrive = ready & ~exhausted
+                terminal_start |= arrive
+                self.attempts[arrive] += 1
+                self._start_terminal(arrive, t, "at the stand-off point over the carrier")
+
+            term = PC == Phase.TERMINAL
+            if term.any():
+                lost = term & ~link_C
+                self._enter_link_hold(lost, inp, t, "telemetry lost in the terminal phase")
+                term &= ~lost
+                # touchdown (the land detector): range at the seated value and no longer moving vertically
+                r_hat = np.sqrt(inp.e_hat_m[:, 0] ** 2 + inp.e_hat_m[:, 1] ** 2)
+                contact = (
+                    term
+                    & inp.range_C_ok
+                    & (inp.range_C_m <= geo.seated_range_child_m + D.range_tolerance_m)
+                    & (np.abs(v_rel_z_C) < D.vz_max_m_s)
+                )
+                off_centre = contact & (r_hat >= D.planar_max_m)
+                touchdown = contact & ~off_centre
+                self._go(touchdown, "child", Phase.VERIFY, "touchdown: range at the seated value, motors to idle", t)
+                self._go(touchdown, "carrier", Phase.VERIFY, "child reports touchdown", t)
+                self._go(off_centre, "child", Phase.ABORT_CLIMB, "abort: touchdown off the deck centre", t)
+                self.verifier.reset(np.flatnonzero(touchdown))
+                left = term & ~contact & ((r_hat > c.abort_radius_m) | (-inp.e_hat_m[:, 2] > c.abort_height_m))
+                timeout = term & ~contact & ~left & (t - self.t_enter_C >= c.terminal_timeout_s)
+                self._go(left, "child", Phase.ABORT_CLIMB, "abort: left the terminal region", t)
+                self._go(
+                    timeout, "child", Phase.ABORT_CLIMB, f"abort: no touchdown within {c.terminal_timeout_s:g} s", t
+                )
+                still = term & ~contact & ~left & ~timeout
+                mode[still] = CHILD_POLICY
+                capture[still | touchdown] = True
+                latch_open[off_centre] = True
+
+            ver = PC == Phase.VERIFY
+            if ver.any():  # landed: rotors idle, the latch may close; re-armed only by an abort
+                mode[ver] = CHILD_IDLE
+                capture[ver] = True
+        # docking verification (child side q_C, carrier side q_M, then the dwell); a vehicle running one role
+        # computes its own confirmation and takes the other's from the link (set_peer)
+        if self.role == "carrier":
+            self.q_child = self.peer_q.copy()
+        else:
+            self.q_child = child_confirmation(
+                inp.range_C_m, inp.range_C_ok, inp.e_hat_m[:, :2], v_rel_z_C, geo.seated_range_child_m, D
             )
-            self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
-            arrive = ready & ~exhausted
-            terminal_start |= arrive
-            self.attempts[arrive] += 1
-            self._start_terminal(arrive, t, "at the stand-off point over the carrier")
-
-        term = PC == Phase.TERMINAL
-        if term.any():
-            lost = term & ~link_C
-            self._enter_link_hold(lost, inp, t, "telemetry lost in the terminal phase")
-            term &= ~lost
-            # touchdown (the land detector): range at the seated value and no longer moving vertically
-            r_hat = np.sqrt(inp.e_hat_m[:, 0] ** 2 + inp.e_hat_m[:, 1] ** 2)
-            contact = (
-                term
-                & inp.range_C_ok
-                & (inp.range_C_m <= geo.seated_range_child_m + D.range_tolerance_m)
-                & (np.abs(v_rel_z_C) < D.vz_max_m_s)
+        if self.role == "child":
+            self.q_carrier = self.peer_q.copy()
+        else:
+            self.q_carrier = carrier_confirmation(
+                inp.range_M_m,
+                inp.range_M_ok,
+                inp.rx_C[:, :3],
+                inp.rx_C[:, 3:],
+                inp.rx_C_age_s,
+                inp.p_M,
+                inp.v_M,
+                geo.seated_range_carrier_m,
+                D,
             )
-            off_centre = contact & (r_hat >= D.planar_max_m)
-            touchdown = contact & ~off_centre
-            self._go(touchdown, "child", Phase.VERIFY, "touchdown: range at the seated value, motors to idle", t)
-            self._go(touchdown, "carrier", Phase.VERIFY, "child reports touchdown", t)
-            self._go(off_centre, "child", Phase.ABORT_CLIMB, "abort: touchdown off the deck centre", t)
-            self.verifier.reset(np.flatnonzero(touchdown))
-            left = term & ~contact & ((r_hat > c.abort_radius_m) | (-inp.e_hat_m[:, 2] > c.abort_height_m))
-            timeout = term & ~contact & ~left & (t - self.t_enter_C >= c.terminal_timeout_s)
-            self._go(left, "child", Phase.ABORT_CLIMB, "abort: left the terminal region", t)
-            self._go(timeout, "child", Phase.ABORT_CLIMB, f"abort: no touchdown within {c.terminal_timeout_s:g} s", t)
-            still = term & ~contact & ~left & ~timeout
-            mode[still] = CHILD_POLICY
-            capture[still | touchdown] = True
-            latch_open[off_centre] = True
-
-        ver = PC == Phase.VERIFY
-        if ver.any():  # landed: rotors idle, the latch may close; re-armed only by an abort
-            mode[ver] = CHILD_IDLE
-            capture[ver] = True
-        # docking verification (child side q_C, carrier side q_M, then the dwell)
-        self.q_child = child_confirmation(
-            inp.range_C_m, inp.range_C_ok, inp.e_hat_m[:, :2], v_rel_z_C, geo.seated_range_child_m, D
-        )
-        self.q_carrier = carrier_confirmation(
-            inp.range_M_m,
-            inp.range_M_ok,
-            inp.rx_C[:, :3],
-            inp.rx_C[:, 3:],
-            inp.rx_C_age_s,
-            inp.p_M,
-            inp.v_M,
-            geo.seated_range_carrier_m,
-            D,
-        )
         verifying = (PM == Phase.VERIFY) & (PC == Phase.VERIFY)
         self.q_dock, verified = self.verifier.update(self.q_child, self.q_carrier, verifying)
         verified &= verifying
+        if self.role == "carrier":  # the child decides; the carrier follows its phase (_follow_child)
+            verified[:] = False
         if verified.any():
             msg = f"q_dock = q_C and q_M held {c.docking.dwell_s:g} s: recovery accepted"
             self._go(verified, "carrier", Phase.DESCENT, msg + ", coupled descent", t)
             self._go(verified, "child", Phase.DESCENT, msg + ", disarm", t)
             mode[verified] = CHILD_IDLE
-        not_confirmed = ver & ~verified & (t - self.t_enter_C >= D.verify_timeout_s)
-        if not_confirmed.any():
-            self._go(not_confirmed, "child", Phase.ABORT_CLIMB, "abort: docking not confirmed in time", t)
-            self._go(not_confirmed & (PM == Phase.VERIFY), "carrier", Phase.TERMINAL, "child aborted: hold", t)
+        if self.role != "carrier":
+            not_confirmed = ver & ~verified & (t - self.t_enter_C >= D.verify_timeout_s)
+            if not_confirmed.any():
+                self._go(not_confirmed, "child", Phase.ABORT_CLIMB, "abort: docking not confirmed in time", t)
+                self._go(not_confirmed & (PM == Phase.VERIFY), "carrier", Phase.TERMINAL, "child aborted: hold", t)
+        if self.role != "carrier":
+            ab = PC == Phase.ABORT_CLIMB
+            if ab.any():
+                lost = ab & ~link_C
+                self._enter_link_hold(lost, inp, t, "telemetry lost while climbing back")
+                ab &= ~lost
+                mode[ab] = CHILD_VELOCITY
+                latch_open[ab] = True
+                v_ref[ab] = self._goto(inp.p_C[ab], standoff[ab], vM_hat[ab])
+                back = ab & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
+                exhausted = back & (self.attempts > c.max_retries)
+                retry = back & ~exhausted
+                self._go(
+                    exhausted,
+                    "child",
+                    Phase.SAFE_HOLD,
+                    f"{int(c.max_retries) + 1} attempt{'s' if c.max_retries else ''} failed: safe hold",
+                    t,
+                )
+                self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
+                self.attempts[retry] += 1
+                terminal_start |= retry
+                self._start_terminal(retry, t, "retry from the stand-off point")
 
-        ab = PC == Phase.ABORT_CLIMB
-        if ab.any():
-            lost = ab & ~link_C
-            self._enter_link_hold(lost, inp, t, "telemetry lost while climbing back")
-            ab &= ~lost
-            mode[ab] = CHILD_VELOCITY
-            latch_open[ab] = True
-            v_ref[ab] = self._goto(inp.p_C[ab], standoff[ab], vM_hat[ab])
-            back = ab & self._ready_for_terminal(inp, pM_hat, vM_hat, standoff)
-            exhausted = back & (self.attempts > c.max_retries)
-            retry = back & ~exhausted
-            self._go(
-                exhausted,
-                "child",
-                Phase.SAFE_HOLD,
-                f"{int(c.max_retries) + 1} attempt{'s' if c.max_retries else ''} failed: safe hold",
-                t,
-            )
-            self._go(exhausted, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
-            self.attempts[retry] += 1
-            terminal_start |= retry
-            self._start_terminal(retry, t, "retry from the stand-off point")
+            hold = PC == Phase.LINK_HOLD
+            if hold.any():
+                mode[hold] = CHILD_VELOCITY
+                latch_open[hold] = True
+                v_ref[hold] = self._goto(inp.p_C[hold], self.hold_target_C[hold], np.zeros((int(hold.sum()), 3)))
+                back = hold & link_C
+                self._go(back, "child", Phase.RETURN, "telemetry restored: resume the return", t)
 
-        hold = PC == Phase.LINK_HOLD
-        if hold.any():
-            mode[hold] = CHILD_VELOCITY
-            latch_open[hold] = True
-            v_ref[hold] = self._goto(inp.p_C[hold], self.hold_target_C[hold], np.zeros((int(hold.sum()), 3)))
-            back = hold & link_C
-            self._go(back, "child", Phase.RETURN, "telemetry restored: resume the return", t)
-
-        safe = PC == Phase.SAFE_HOLD
-        if safe.any():
-            mode[safe] = CHILD_VELOCITY
-            latch_open[safe] = True
-            tgt = np.where(link_C[:, None], standoff, inp.p_C)
-            v_ref[safe] = self._goto(inp.p_C[safe], tgt[safe], np.where(link_C[:, None], vM_hat, 0.0)[safe])
+            safe = PC == Phase.SAFE_HOLD
+            if safe.any():
+                mode[safe] = CHILD_VELOCITY
+                latch_open[safe] = True
+                tgt = np.where(link_C[:, None], standoff, inp.p_C)
+                v_ref[safe] = self._goto(inp.p_C[safe], tgt[safe], np.where(link_C[:, None], vM_hat, 0.0)[safe])
 
         # the carrier holds still while the child is in its terminal approach
-        entering = np.isin(PC, _TERMINAL_SIDE) & (PM == Phase.SORTIE)
-        self._go(entering, "carrier", Phase.TERMINAL, "child in terminal recovery: hold position", t)
+        if self.role != "child":
+            entering = np.isin(PC, _TERMINAL_SIDE) & (PM == Phase.SORTIE)
+            self._go(entering, "carrier", Phase.TERMINAL, "child in terminal recovery: hold position", t)
         cmd = MissionCommands(
             p_ref_M=self.p_ref_M.copy(),
             v_ff_M=self.v_ff_M.copy(),
@@ -502,6 +578,7 @@ __all__ = [
     "CHILD_POLICY",
     "CHILD_VELOCITY",
     "PHASE_NAMES",
+    "ROLES",
     "MissionCommands",
     "MissionGeometry",
     "MissionInputs",
