@@ -144,6 +144,27 @@ def test_noiseless_frames_are_deterministic() -> None:
     assert np.array_equal(first, FastRenderer(_cfg()).render(R, p))
 
 
+@pytest.mark.parametrize("blur", [False, True])
+def test_a_window_is_the_crop_of_the_whole_frame(blur: bool) -> None:
+    # with legs in view (a wide lens) and motion blur: every part of the frame but the noise, windowed
+    renderer = _renderer(camera__fovy_deg=150.0)
+    R, p = camera_pose(0.05, 0.1, 0.6, 0.1, -0.05, 0.3)
+    end = {"R_D_C_end": R, "p_D_C_end_m": p + np.array([0.01, 0.0, -0.004])} if blur else {}
+    whole = renderer.render(R, p, **end)
+    for window in ((0, 0, 320, 240), (40, 30, 200, 170), (300, 200, 320, 240)):
+        x0, y0, x1, y1 = window
+        assert np.array_equal(renderer.render(R, p, window=window, **end), whole[y0:y1, x0:x1])
+    # the window's noise is a draw of the same distribution: its mean and spread match the crop's
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(4)
+    crop = np.stack([renderer.render(R, p, rng=rng_a, **end)[30:170, 40:200] for _ in range(8)]).astype(float)
+    win = np.stack([renderer.render(R, p, rng=rng_b, window=(40, 30, 200, 170), **end) for _ in range(8)])
+    assert win.astype(float).mean() == pytest.approx(crop.mean(), abs=0.3)
+    assert win.astype(float).std(axis=0).mean() == pytest.approx(crop.std(axis=0).mean(), rel=0.05)
+    for bad in ((0, 0, 321, 240), (10, 10, 10, 20), (-1, 0, 5, 5)):
+        with pytest.raises(ValueError, match="window"):
+            renderer.render(R, p, window=bad)
+
+
 def test_sensor_noise_std_follows_read_and_shot_noise() -> None:
     cfg = _cfg()
     renderer = _renderer()

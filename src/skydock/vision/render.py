@@ -614,11 +614,15 @@ class FastRenderer:
         rng: np.random.Generator | None = None,
         R_D_C_end: np.ndarray | None = None,
         p_D_C_end_m: np.ndarray | None = None,
+        window: tuple[int, int, int, int] | None = None,
     ) -> np.ndarray:
         """(H, W) uint8 gray frame of the camera at ``(R_D_C, p_D_C_m)`` (deck frame D) at the exposure start.
 
         ``R_D_C_end``, ``p_D_C_end_m``: the pose at the exposure end (motion blur; either may be
         omitted: that part of the pose does not change). ``rng`` None: no sensor noise (deterministic).
+        ``window`` ``(x0, y0, x1, y1)`` px: only that part of the frame, ``(y1 - y0, x1 - x0)``, as a detector
+        reading a region of interest sees it (the same optics; the sensor noise, drawn for the window's
+        pixels only, is another draw of the same distribution than in the whole frame's crop).
         """
         R0 = np.asarray(R_D_C, dtype=np.float64)
         p0 = np.asarray(p_D_C_m, dtype=np.float64)
@@ -630,13 +634,22 @@ class FastRenderer:
         image, scale = self._reflectance(R0, p0, R1, p1)
         if self._remap is not None:
             image = cv2.remap(image, self._remap[0], self._remap[1], cv2.INTER_LINEAR)
+        leg_keep, leg_add = self._leg_keep, self._leg_add
+        if window is not None:
+            x0, y0, x1, y1 = window
+            w, h = self.camera.width, self.camera.height
+            if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+                raise ValueError(f"window {window} is not inside the {w}x{h} frame")
+            image = image[y0:y1, x0:x1]
+            if leg_keep is not None and leg_add is not None:
+                leg_keep, leg_add = leg_keep[y0:y1, x0:x1], leg_add[y0:y1, x0:x1]
         to_dn = scale * self._white_dn
-        if rng is None and self._leg_keep is None:
+        if rng is None and leg_keep is None:
             return cv2.convertScaleAbs(image, alpha=to_dn)  # rounded to nearest and saturated at 255
         signal = np.multiply(image, np.float32(to_dn), dtype=np.float32)
-        if self._leg_keep is not None and self._leg_add is not None:
-            signal *= self._leg_keep
-            signal += self._leg_add * np.float32(self._white_dn)
+        if leg_keep is not None and leg_add is not None:
+            signal *= leg_keep
+            signal += leg_add * np.float32(self._white_dn)
         if rng is not None:
             std = signal * np.float32(self._shot_gain)  # signal >= 0: reflectances are
             std += np.float32(self._read_var)

@@ -125,6 +125,32 @@ def test_median_pose_error_over_50_poses_at_1m_is_under_1cm_and_1deg(family: str
     assert np.median(pos_err) < 0.01 and np.median(rot_err) < 1.0
 
 
+@pytest.mark.parametrize("height_m", [0.9, 1.6, 2.8])
+def test_apriltag_roi_read_at_full_resolution_gives_the_two_pass_corners(height_m: float) -> None:
+    from skydock.autonomy.vision.camera import CameraModel
+
+    _cfg, r, det = setup("apriltag")
+    R, p = camera_pose(0.05, -0.03, height_m, 0.04, 0.02, 0.4)
+    image = r.render(R, p, rng=np.random.default_rng(2))
+    px = r.camera.project((R.T @ (r._corners_D - p).T).T)
+    lo, hi = px.min(axis=0), px.max(axis=0)
+    pad = 0.3 * (hi - lo) + 8.0
+    x0, y0 = (max(0, math.floor(v)) for v in lo - pad)
+    x1, y1 = min(320, math.ceil(hi[0] + pad[0]) + 1), min(240, math.ceil(hi[1] + pad[1]) + 1)
+    K = r.camera.K.copy()
+    K[0, 2] -= x0
+    K[1, 2] -= y0
+    crop_det = FiducialDetector(det.vision, CameraModel(x1 - x0, y1 - y0, K, r.camera.dist))
+    crop = np.ascontiguousarray(image[y0:y1, x0:x1])
+    two_pass, direct = crop_det.detect(crop), crop_det.detect(crop, roi=True)
+    assert two_pass is not None and direct is not None
+    assert np.allclose(direct.corners_px, two_pass.corners_px, atol=1e-9)
+    # a crop without the tag: nothing, by either path (the direct one falls back to the decimated search)
+    blank = np.ascontiguousarray(image[:40, :40]) if x0 > 40 or y0 > 40 else np.full((40, 40), 128, np.uint8)
+    small = FiducialDetector(det.vision, CameraModel(40, 40, r.camera.K, r.camera.dist))
+    assert small.detect(blank, roi=True) is None
+
+
 @pytest.mark.parametrize("family", FAMILIES)
 def test_marker_out_of_view_is_not_detected(family: str) -> None:
     _, r, det = setup(family)

@@ -206,11 +206,15 @@ class FiducialDetector:
 
     # --------------------------------------------------------------- detection
 
-    def detect(self, image: np.ndarray) -> Detection | None:
-        """The configured marker in ``image`` (gray or BGR uint8), or None (not seen, or an unusable frame)."""
-        return self.detect_with_reason(image)[0]
+    def detect(self, image: np.ndarray, roi: bool = False) -> Detection | None:
+        """The configured marker in ``image`` (gray or BGR uint8), or None (not seen, or an unusable frame).
 
-    def detect_with_reason(self, image: np.ndarray) -> tuple[Detection | None, str]:
+        ``roi``: the image is a crop around where the marker is expected (a tracker's region of
+        interest; the camera model is the crop's): AprilTag reads it at full resolution at once.
+        """
+        return self.detect_with_reason(image, roi)[0]
+
+    def detect_with_reason(self, image: np.ndarray, roi: bool = False) -> tuple[Detection | None, str]:
         """:meth:`detect` and, when it finds nothing, why ("" when found)."""
         gray, why = self.gray(image)
         if gray is None:
@@ -219,6 +223,8 @@ class FiducialDetector:
             det, why = self._detect_qr(gray)
         elif self.family == "aruco":
             det, why = self._detect_aruco(gray)
+        elif roi and self._apriltag_full is not None:
+            det, why = self._detect_apriltag_roi(gray)
         else:
             det, why = self._detect_apriltag(gray)
         if det is not None and self.vision.detector.refine_corners:
@@ -296,6 +302,18 @@ class FiducialDetector:
         corners = np.asarray(best.corners, dtype=np.float64).reshape(4, 2)[_APRILTAG_ORDER] - 0.5
         if self._apriltag_full is not None:
             corners = self._apriltag_full_resolution(gray, corners, want)
+        return Detection("apriltag", want, None, corners), ""
+
+    def _detect_apriltag_roi(self, gray: np.ndarray) -> tuple[Detection | None, str]:
+        """A crop around the expected tag read at full resolution straight away (the second pass of
+        :meth:`_apriltag_full_resolution` without the decimated search that only locates the tag);
+        the decimated search runs when the full-resolution pass finds nothing."""
+        want = self.vision.fiducial.marker_id
+        ours = [d for d in self._apriltag_full.detect(gray) if d.tag_id == want and d.hamming == 0]
+        if not ours:
+            return self._detect_apriltag(gray)
+        best = max(ours, key=lambda d: d.decision_margin)
+        corners = np.asarray(best.corners, dtype=np.float64).reshape(4, 2)[_APRILTAG_ORDER] - 0.5
         return Detection("apriltag", want, None, corners), ""
 
     def _apriltag_full_resolution(self, gray: np.ndarray, corners: np.ndarray, want: int) -> np.ndarray:
@@ -422,10 +440,14 @@ class FiducialDetector:
         R_W_B: np.ndarray,
         mount: CameraMount,
         R_W_D: np.ndarray | None = None,
+        roi: bool = False,
     ) -> MarkerMeasurement:
-        """Detect, estimate the pose and convert it to ``e_rel_W`` for one frame; timed with ``time.perf_counter``."""
+        """Detect, estimate the pose and convert it to ``e_rel_W`` for one frame; timed with ``time.perf_counter``.
+
+        ``roi``: as in :meth:`detect`.
+        """
         start = time.perf_counter()
-        detection, why = self.detect_with_reason(image)
+        detection, why = self.detect_with_reason(image, roi)
         pose = None
         if detection is not None:
             pose, why = self.estimate_pose_with_reason(detection)
