@@ -8,10 +8,15 @@ local NED against skydock's world ENU (converted here and only here on the deplo
 
 from __future__ import annotations
 
+import os
+
 from pymavlink import mavutil
 
 from skydock.rotations import enu_to_ned
 
+if mavutil.current_dialect != "common" or "MAVLINK20" not in os.environ or not mavutil.mavlink20():
+    os.environ["MAVLINK20"] = "1"  # the package sets it too; again here for a pymavlink imported before skydock
+    mavutil.set_dialect("common")
 MAV = mavutil.mavlink
 OFFBOARD_PORT_BASE = 14540  # PX4 SITL instance i sends to udp 14540 + i (the offboard API / MAVSDK port)
 CARRIER_INSTANCE, CHILD_INSTANCE = 0, 1
