@@ -24,10 +24,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from skydock.autonomy.action import blend_lateral, velocity_reference
-from skydock.autonomy.estimator import RelativeStateEstimator
-from skydock.autonomy.observation import OBS_DIM, build_observation
-from skydock.autonomy.safety_gate import SafetyGate, gate_conditions
+from skydock.autonomy.terminal import TerminalAutonomy
 from skydock.config import SkydockConfig
 from skydock.rng import EpisodeStreams, NoiseBlock
 from skydock.sensors import MarkerDetector, RangeSensor, RelativeStateBias, RTKReceiver
@@ -298,23 +295,46 @@ class RecoveryLoop:
         self.r_prev = np.zeros(n, dtype=F)
         self.ended = np.zeros(n, dtype=bool)
         self.ep_return = np.zeros(n)
-        self.v_M_meas = np.zeros((n, 3), dtype=F)
-        self.v_rel_z_meas = np.zeros(n, dtype=F)  # measured child-minus-carrier vertical velocity (gate governor)
-        self.tilt_meas = np.zeros((n, 2), dtype=F)
-        self.gap_hat = np.zeros(n, dtype=F)
-        self.e_hat = np.zeros((n, 3), dtype=F)
-        self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
+        # the autonomy side (estimator, gate, observation, command mapping): the companion node runs the same
+        self.autonomy = TerminalAutonomy(n, cfg, F, use_blend=use_blend, gate_enabled=gate_enabled)
         self.stats = {k: np.zeros(n) for k in EPISODE_FIELDS}
         self._run_sv0 = np.zeros(n)
         self._run_boundary = np.zeros(n)
         self._err_avg = np.zeros(n)
         self._was_authorized = np.zeros(n, dtype=bool)
-        act = cfg.autonomy.action
-        self._action_scale = np.array([act.scale_xy_m_s, act.scale_xy_m_s, act.scale_z_m_s], dtype=F)
-        self.gate = SafetyGate(n, cfg.autonomy.gate, self.dt)
-        self.estimator = RelativeStateEstimator(
-            n, cfg.autonomy.estimator, self.dt, cfg.sensors.marker.latency_max_steps, cfg.episode.tau_v_cap_s, F
-        )
+
+    # the autonomy's state, as the worlds and the failure-class statistics read it
+    @property
+    def gate(self) -> Any:
+        return self.autonomy.gate
+
+    @property
+    def estimator(self) -> Any:
+        return self.autonomy.estimator
+
+    @property
+    def e_hat(self) -> np.ndarray:
+        return self.autonomy.e_hat
+
+    @property
+    def gap_hat(self) -> np.ndarray:
+        return self.autonomy.gap_hat
+
+    @property
+    def v_M_meas(self) -> np.ndarray:
+        return self.autonomy.v_M_meas
+
+    @property
+    def tilt_meas(self) -> np.ndarray:
+        return self.autonomy.tilt_meas
+
+    @property
+    def obs(self) -> np.ndarray:
+        return self.autonomy.obs
+
+    @obs.setter
+    def obs(self, value: np.ndarray) -> None:
+        self.autonomy.obs = value
 
     @property
     def rendered(self) -> RenderedMarkerDetector:
@@ -401,41 +421,20 @@ class RecoveryLoop:
         pc, vc = self.rtk_C.measure(p_C, v_C, np.moveaxis(w_rtk, 1, 0))
         pm = self.rtk_M.measure_position(p_M)
         tel = self.rng["telemetry/reset"].standard_normal((k, 5))
-        self.v_M_meas[idx] = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * tel[:, :3]
-        self.tilt_meas[idx] = tilt + c.sensors.telemetry.carrier_tilt_sigma_deg * (math.pi / 180.0) * tel[:, 3:5]
+        v_M_meas = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * tel[:, :3]
+        self.autonomy.tilt_meas[idx] = (
+            tilt + c.sensors.telemetry.carrier_tilt_sigma_deg * (math.pi / 180.0) * tel[:, 3:5]
+        )
         if carrier_nav is not None:
             pm = carrier_nav[0]
-            self.v_M_meas[idx] = carrier_nav[1]
-        e_rtk = pm - pc + self.rel_bias.b[idx]
-        self.v_rel_z_meas[idx] = vc[:, 2] - self.v_M_meas[idx, 2]
-        self.estimator.reset(idx, e_rtk)
-        self.e_hat[idx] = e_rtk
-        self.gap_hat[idx] = -e_rtk[:, 2]
-        self.gate.reset(idx, self.gap_hat[idx])
-        self.obs[idx] = build_observation(
-            e_rtk,
-            vc,
-            self.estimator.tau_v[idx],
-            self.estimator.s_v[idx],
-            self.v_M_meas[idx, :2],
-            np.zeros(k),
-            np.zeros(k),
-        )
+            v_M_meas = carrier_nav[1]
+        self.autonomy.reset(idx, pm - pc + self.rel_bias.b[idx], vc, v_M_meas)
 
     # ------------------------------------------------------------------ per step
 
     def command(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalised action (N, 3) -> (clipped action, child velocity reference (N, 3) world, m/s)."""
-        c, n = self.cfg, self.n
-        a = np.clip(np.asarray(action, dtype=self.dtype).reshape(n, 3), -1.0, 1.0)
-        if not np.isfinite(a.sum()):  # rare: only then pay for the cleaning pass
-            a = np.nan_to_num(a, nan=0.0)
-        v_cmd = a * self._action_scale  # autonomy.action.action_to_relative_velocity, without its second clip
-        if self.use_blend:
-            v_cmd[:, :2] = blend_lateral(v_cmd[:, :2], self.e_hat[:, :2], c.autonomy.blend)
-        if self.gate_enabled:
-            v_cmd[:, 2] = self.gate.supervise(v_cmd[:, 2], self.gap_hat, self.v_rel_z_meas)
-        return a, velocity_reference(v_cmd, self.v_M_meas, c.autonomy.action)
+        return self.autonomy.command(action)
 
     def observe(
         self,
@@ -493,10 +492,10 @@ class RecoveryLoop:
         pc, vc = self.rtk_C.measure(p_C, v_C, w_rtk_c)
         pm = self.rtk_M.measure_position(p_M, w_rtk_m)
         e_rtk = pm - pc + self.rel_bias.step(w_bias)
-        self.v_M_meas = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * w_tel[:, :3]
+        v_M_meas = v_M + c.sensors.telemetry.carrier_velocity_sigma_m_s * w_tel[:, :3]
         if carrier_nav is not None:
-            pm, self.v_M_meas = carrier_nav
-        self.tilt_meas = tilt + math.radians(c.sensors.telemetry.carrier_tilt_sigma_deg) * w_tel[:, 3:5]
+            pm, v_M_meas = carrier_nav
+        tilt_meas = tilt + math.radians(c.sensors.telemetry.carrier_tilt_sigma_deg) * w_tel[:, 3:5]
         if self.rendered_marker:
             mk = self.rendered.step(e, cam_axis_W, w_mk, u_mk, active=running)
         else:
@@ -505,24 +504,20 @@ class RecoveryLoop:
         rng_val, rng_ok = self.range.measure(true_range, w_rng, u_rng)
         if range_gap is not None:  # the world's own range sensor (same noise model, its geometry)
             rng_val, rng_ok = range_gap
-        est = self.estimator.update(e_rtk, self.v_M_meas - vc, mk.e_xy_m, mk.valid, mk.age_s, rng_val, rng_ok)
-        self.e_hat = est.e_hat_m
-        self.gap_hat = -est.e_hat_m[:, 2]
-
-        # gate for the next command
-        v_rel_meas = vc - self.v_M_meas
-        self.v_rel_z_meas = v_rel_meas[:, 2]
-        r_hat = np.sqrt(est.e_hat_m[:, 0] ** 2 + est.e_hat_m[:, 1] ** 2)
-        cond = gate_conditions(
-            r_hat,
-            est.tau_v_s,
-            self.tilt_meas,
-            v_rel_meas[:, 2],
-            np.sqrt(v_rel_meas[:, 0] ** 2 + v_rel_meas[:, 1] ** 2),
-            c.autonomy.gate,
-            self.gap_hat,
+        # estimator, gate for the next command, observation: the autonomy, from the measurements alone
+        est, status, obs = self.autonomy.observe(
+            e_rtk,
+            vc,
+            v_M_meas,
+            tilt_meas,
+            mk.e_xy_m,
+            mk.valid,
+            mk.age_s,
+            rng_val,
+            rng_ok,
+            t_s / c.episode.time_limit_s,
+            a[:, 2],
         )
-        status = self.gate.update(cond, self.gap_hat)
 
         # reward (true state), each term separately
         w = c.reward
@@ -550,9 +545,6 @@ class RecoveryLoop:
         self.a_z_prev = a[:, 2]
         self.ep_return += reward
 
-        obs = build_observation(
-            est.e_hat_m, vc, est.tau_v_s, est.s_v, self.v_M_meas[:, :2], t_s / c.episode.time_limit_s, a[:, 2]
-        )
         if fault.any():
             np.nan_to_num(obs, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
 
