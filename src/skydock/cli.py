@@ -26,6 +26,10 @@ COMMAND_MODULES: tuple[str, ...] = (
     "skydock.commands.mission",
     "skydock.commands.render",
     "skydock.commands.vision",
+    "skydock.commands.export",
+    "skydock.commands.keys",
+    "skydock.commands.sitl",
+    "skydock.commands.companion",
     "skydock.fieldlog.cli",
 )
 
