@@ -160,7 +160,10 @@ def _companion(args: argparse.Namespace) -> int:
         stop = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-        node.run(duration_s=args.duration, stop=stop)
+        try:
+            node.run(duration_s=args.duration, stop=stop)
+        finally:
+            node.close()
         summary = node.summary()
         if args.out is not None:
             out = Path(args.out)

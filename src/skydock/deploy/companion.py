@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -109,6 +110,60 @@ class CompanionStats:
         }
 
 
+class MarkerWorker:
+    """The child camera's frames through the fiducial detector on a thread of its own (30 fps of detection
+    would not fit in the control step); the control loop takes the newest measurement it has not used.
+
+    ``attitudes``: (R_W_B child, R_W_D deck) as the control loop last knew them; a frame is converted
+    with the attitudes current when it is read (the camera's exposure is a few ms before).
+    """
+
+    def __init__(self, cfg: SkydockConfig, camera: Any) -> None:
+        from skydock.autonomy.vision.camera import CameraModel, CameraMount
+        from skydock.autonomy.vision.detector import FiducialDetector
+
+        v = cfg.vision
+        self.camera = camera
+        self.detector = FiducialDetector(v, CameraModel.from_config(v.camera))
+        self.mount = CameraMount.from_config(v.camera, cfg.rigid_world.seated_com_height_m)
+        self.attitudes: tuple[np.ndarray, np.ndarray] = (np.eye(3), np.eye(3))
+        self.frames = 0
+        self.detections = 0
+        self._newest: tuple[np.ndarray, float, float] | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="skydock-marker", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            frame = self.camera.read(0.05)
+            if frame is None:
+                if not self.camera.alive:
+                    return
+                continue
+            self.frames += 1
+            R_W_B, R_W_D = self.attitudes
+            m = self.detector.measure(frame.image, frame.capture_time_us * 1e-6, R_W_B, self.mount, R_W_D)
+            if m.valid:
+                self.detections += 1
+                with self._lock:
+                    self._newest = (np.asarray(m.e_rel_W_m[:2], dtype=np.float64), m.t_capture_s, m.processing_s)
+
+    def take(self) -> tuple[np.ndarray, float, float] | None:
+        """(e_xy (2,) m, capture time s, processing s) of the newest detection not taken yet, or None."""
+        with self._lock:
+            m, self._newest = self._newest, None
+        return m
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+
+
 class Companion:
     """One vehicle's companion: :meth:`tick` reads the autopilot and the link, and steps on a new control tick.
 
@@ -152,8 +207,7 @@ class Companion:
         self._requested: dict[str, float] = {}  # request name -> wall time last sent
         self._latch: str | None = None  # the last latch command sent: "grab" / "release"
         self._marker: tuple[np.ndarray, float] | None = None  # newest detection (e_rel_W, capture boot s)
-        self._detector: Any = None
-        self._mount: Any = None
+        self._vision: MarkerWorker | None = None
         self.phase_log: list[tuple[float, str, str]] = []
 
     # ------------------------------------------------------------------ loop
@@ -304,28 +358,19 @@ class Companion:
         return np.asarray(quat_to_rotmat(np.asarray(peer.q_W_B, dtype=np.float64)))
 
     def _read_marker(self, R_own: np.ndarray, peer: LinkState | None) -> tuple[np.ndarray, bool, float]:
-        """The newest camera frame through the detector: (e_xy (2,), valid, age s at this tick)."""
+        """The newest marker measurement not yet used: (e_xy (2,), valid, age s at this tick)."""
         if self.camera is None:
             return np.zeros(2), False, 0.0
-        if self._detector is None:
-            from skydock.autonomy.vision.camera import CameraModel, CameraMount
-            from skydock.autonomy.vision.detector import FiducialDetector
-
-            v = self.cfg.vision
-            self._detector = FiducialDetector(v, CameraModel.from_config(v.camera))
-            self._mount = CameraMount.from_config(v.camera, self.cfg.rigid_world.seated_com_height_m)
-        frame = self.camera.read(0.0)
+        if self._vision is None:
+            self._vision = MarkerWorker(self.cfg, self.camera)
+            self._vision.start()
+        self._vision.attitudes = (R_own.copy(), self._peer_R(peer))
+        m = self._vision.take()
+        if m is None:
+            return np.zeros(2), False, 0.0
+        e_xy, capture_s, processing_s = m
         now_s = self.ap.state.time_boot_ms * 1e-3
-        if frame is not None:
-            self.stats.frames_read += 1
-            m = self._detector.measure(
-                frame.image, frame.capture_time_us * 1e-6, R_own, self._mount, self._peer_R(peer)
-            )
-            if m.valid:
-                self.stats.marker_detections += 1
-                self._marker = (np.asarray(m.e_rel_W_m[:2], dtype=np.float64), frame.capture_time_us * 1e-6)
-                return self._marker[0], True, max(0.0, now_s - self._marker[1]) + float(m.processing_s)
-        return np.zeros(2), False, 0.0
+        return e_xy, True, max(0.0, now_s - capture_s) + processing_s
 
     def _observe(
         self, peer: LinkState | None, age_s: float, p_C: np.ndarray, v_C: np.ndarray, R_own: np.ndarray
@@ -450,6 +495,8 @@ class Companion:
     # ------------------------------------------------------------------ results
 
     def summary(self) -> dict[str, Any]:
+        if self._vision is not None:
+            self.stats.frames_read, self.stats.marker_detections = self._vision.frames, self._vision.detections
         out: dict[str, Any] = {"role": self.role, "scenario": self.scenario, **self.stats.summary()}
         if self.sup is not None:
             own = self.sup.phase_M if self.role == "carrier" else self.sup.phase_C
@@ -462,10 +509,15 @@ class Companion:
         out["statustext"] = self.ap.statustext[-20:]
         return out
 
+    def close(self) -> None:
+        """Stop the marker thread (the caller closes the autopilot, link and camera it gave)."""
+        if self._vision is not None:
+            self._vision.stop()
+
     def write_summary(self, path: Path) -> None:
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.summary(), indent=2, default=float) + "\n")
         tmp.replace(path)
 
 
-__all__ = ["ROLES", "Companion", "CompanionStats", "mission_geometry", "tilt_of"]
+__all__ = ["ROLES", "Companion", "CompanionStats", "MarkerWorker", "mission_geometry", "tilt_of"]
