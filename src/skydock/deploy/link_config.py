@@ -1,4 +1,9 @@
-"""Config section ``deploy.link``: the signed carrier-child link over MAVLink 2 (skydock's choices)."""
+"""Config section ``deploy.link``: the signed carrier-child link over MAVLink 2 (skydock's choices).
+
+The paper shares the carrier's RTK state with the child over bidirectional telemetry and says
+nothing of its security; every rule here is skydock's. The link itself is
+:mod:`skydock.deploy.link`; what each rule rejects is in ``docs/deploy_link.md``.
+"""
 
 from __future__ import annotations
 
@@ -16,17 +21,33 @@ class LinkConfig:
         unit="s",
         lo=0.01,
         hi=10.0,
-        doc="A received state older than this (its timestamp against the receiver's clock) is rejected as "
-        "replayed or stale. skydock's choice: ten 20 Hz periods, above the paper's link latency.",
+        doc="A received state whose timestamp is older than this against the receiver's clock, or ahead of it by "
+        "more, is rejected as stale (a delayed, held-back or clock-faulty state; replays are caught first by the "
+        "MAVLink 2 signing timestamp). skydock's choice: ten 20 Hz periods, above the paper's ~0.1 s link latency.",
     )
     max_speed_m_s: float = param(
-        15.0, unit="m/s", lo=0.1, hi=100.0, doc="A state whose speed exceeds this is rejected as implausible."
+        15.0,
+        unit="m/s",
+        lo=0.1,
+        hi=100.0,
+        doc="A state whose speed exceeds this is rejected as implausible. skydock's choice: above either "
+        "vehicle's top speed.",
     )
     max_jump_m: float = param(
         1.0,
         unit="m",
         lo=0.01,
         hi=100.0,
-        doc="A state further than this from the previous accepted one extrapolated to its time is rejected "
-        "as implausible (a spoofed or corrupted position).",
+        doc="A state further than this (plus the max_accel_m_s2 allowance) from the previous accepted one "
+        "extrapolated to its time is rejected as implausible (a spoofed or corrupted position). skydock's choice: "
+        "well above RTK noise and one 20 Hz period of motion.",
+    )
+    max_accel_m_s2: float = param(
+        6.0,
+        unit="m/s^2",
+        lo=0.1,
+        hi=100.0,
+        doc="Acceleration bound that widens the jump allowance with the gap since the previous accepted state: "
+        "max_jump_m + min(a dt^2 / 2, 2 max_speed_m_s dt), so a link that comes back after an outage is accepted "
+        "again. skydock's choice: above a multirotor's sustained horizontal acceleration.",
     )
