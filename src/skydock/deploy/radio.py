@@ -59,8 +59,8 @@ class InjectionPlan:
 
     ``key``: the pair's true key (the faulty-sender kinds ``stale``, ``jump``, ``speed`` sign with it);
     ``start_s``: seconds after the relay's start (its ``clock_s``) before the first injection; ``limit``:
-    at most this many of each kind per side (None: no limit); ``attempt``: the attempt number forged states
-    carry (None: the genuine one; a marker lets a test tell an accepted forgery apart); ``link_id``: the
+    at most this many of each kind per side (None: no limit); ``attempt``: forged states carry attempt number
+    ``attempt + KINDS.index(kind)`` (None: the genuine one; a marker tells an accepted forgery's kind); ``link_id``: the
     signing link id of the spoofed (unsigned / wrong-key) stream; ``faulty_link_id``: the faulty sender's;
     ``clock_us``: UTC µs for the forged states' times and signing timestamps.
     """
@@ -155,7 +155,7 @@ class _Injector:
             sign = -1 if self.counts["stale"] % 2 == 0 else 1
             t_us = now_us + sign * round(p.stale_s * 1e6)
             pos = b.p_W + b.v_W * ((t_us - b.t_us) * 1e-6)
-        attempt = b.attempt if p.attempt is None else p.attempt
+        attempt = b.attempt if p.attempt is None else p.attempt + KINDS.index(kind)
         return encode_state(self._mav(kind), LinkState(t_us, pos, vel, b.phase, b.flags, attempt, b.q_W_B))
 
     def due(self, t_s: float) -> list[str]:
