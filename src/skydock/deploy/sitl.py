@@ -42,14 +42,14 @@ from typing import Any
 import numpy as np
 import pymap3d
 
-from skydock.autonomy.mission import Phase, Transition
+from skydock.autonomy.mission import Phase
 from skydock.config import SkydockConfig, to_toml
 from skydock.deploy import px4
 from skydock.deploy.px4 import MAV
 from skydock.deploy.sitl_vehicle import CARRIER, CHILD, NavState, SitlVehicle, VehicleSpec
 from skydock.deploy.sitl_world import SensedState, SitlWorld
 from skydock.errors import SkydockError
-from skydock.mission.trace import MissionTrace
+from skydock.mission.trace import MissionTrace, PhaseTransition
 from skydock.rotations import quat_flu_enu_to_frd_ned, yaw_ned_rad
 from skydock.runio import write_text_atomic
 
@@ -246,7 +246,7 @@ class SitlBridge:
         ]
         self.dt = w.dt
         self.steps = 0
-        self.transitions: list[Transition] = []
+        self.transitions: list[PhaseTransition] = []
         self.phase_history: list[list[dict[str, Any]]] = [[], []]
         self.flags_seen: set[str] = set()
         self.attempts = 0
@@ -410,8 +410,9 @@ class SitlBridge:
             src = Phase(int(w.phase[i]))
             if dst != src:
                 w.phase[i] = int(dst)
+                reason = f"companion {PHASE_NAME} (sysid {ep.spec.sysid})"
                 self.transitions.append(
-                    Transition(self.t_s, 0, ep.spec.name, src, dst, f"companion {PHASE_NAME} (sysid {ep.spec.sysid})")
+                    PhaseTransition(self.t_s, ep.spec.name, src.name.lower(), dst.name.lower(), reason)
                 )
                 self.phase_history[i].append({"t_s": round(self.t_s, 6), "phase": dst.name.lower()})
                 if i == CHILD.instance and dst == Phase.TERMINAL:
@@ -596,17 +597,17 @@ class SitlBridge:
         dt_wall = self.dt / self.scfg.realtime_factor
         next_wall = time.monotonic() + dt_wall
         while not self.done():
-            paced = not self.lockstep or not any(ep.companion for ep in self.endpoints)
-            if paced:
-                while not self.stop_event.is_set():
+            self.poll(0.0)
+            locked = self.lockstep and self._has_companion()
+            if not locked:  # the real-time clock paces (in lockstep until a companion shows up)
+                while not self.stop_event.is_set() and not (self.lockstep and self._has_companion()):
                     left = next_wall - time.monotonic()
                     if left <= 0.0:
                         break
                     self.poll(min(left, 0.05))
-                self.poll(0.0)
-            else:
+                locked = self.lockstep and self._has_companion()
+            if locked:
                 deadline = time.monotonic() + self.scfg.lockstep_timeout_s
-                self.poll(0.0)
                 while not self.ready() and not self.stop_event.is_set():
                     left = deadline - time.monotonic()
                     if left <= 0.0:
@@ -614,12 +615,15 @@ class SitlBridge:
                         break
                     self.poll(min(left, 0.05))
             if self.stop_event.is_set():
-                self.stats.end_reason = "stop requested"
+                self.stats.end_reason = self.stats.end_reason or "stop requested"
                 break
             self.step()
             now = time.monotonic()
-            next_wall = max(next_wall + dt_wall, now - dt_wall) if paced else now + dt_wall
+            next_wall = now + dt_wall if locked else max(next_wall + dt_wall, now - dt_wall)
         self.stats.wall_end = time.monotonic()
+
+    def _has_companion(self) -> bool:
+        return any(ep.companion for ep in self.endpoints)
 
     # ------------------------------------------------------------------ outputs
 
