@@ -182,8 +182,7 @@ def encode_state(mav: Any, state: LinkState) -> bytes:
 
 
 def _state_from(odo: Any, dbg: Any) -> LinkState:
-    p_N = np.array([odo.x, odo.y, odo.z], dtype=np.float64)
-    v_N = np.array([odo.vx, odo.vy, odo.vz], dtype=np.float64)
+    pv_W = ned_to_enu(np.array([[odo.x, odo.y, odo.z], [odo.vx, odo.vy, odo.vz]], dtype=np.float64))
     nums = [float(dbg.x), float(dbg.y), float(dbg.z)]
     ints = [int(x) if math.isfinite(x) and x.is_integer() else -1 for x in nums]
     q = np.array(odo.q, dtype=np.float64)
@@ -192,7 +191,7 @@ def _state_from(odo: Any, dbg: Any) -> LinkState:
         n = float(np.linalg.norm(q))
         # FRD -> NED back to FLU -> ENU (the conversion is its own inverse); not a rotation: NaN, rejected
         q_W_B = quat_flu_enu_to_frd_ned(q) if math.isfinite(n) and abs(n - 1.0) <= 1e-3 else np.full(4, math.nan)
-    return LinkState(int(odo.time_usec), ned_to_enu(p_N), ned_to_enu(v_N), ints[0], ints[1], ints[2], q_W_B)
+    return LinkState(int(odo.time_usec), pv_W[0], pv_W[1], ints[0], ints[1], ints[2], q_W_B)
 
 
 def decode_state(data: bytes) -> tuple[int, int, LinkState] | None:
@@ -408,9 +407,10 @@ class LinkEndpoint:
 
     def _verdict(self, s: LinkState, now_us: int) -> str | None:
         c = self.cfg
-        if not (np.isfinite(s.p_W).all() and np.isfinite(s.v_W).all()):
+        p, v = s.p_W.tolist(), s.v_W.tolist()  # three numbers each: plain floats are faster than numpy here
+        if not all(map(math.isfinite, p + v)):
             return "implausible"
-        if s.q_W_B is not None and not np.isfinite(s.q_W_B).all():
+        if s.q_W_B is not None and not all(map(math.isfinite, s.q_W_B.tolist())):
             return "implausible"
         if s.phase not in _PHASES or not (0 <= s.flags < INT_FIELD_LIMIT and 0 <= s.attempt < INT_FIELD_LIMIT):
             return "implausible"
@@ -419,12 +419,13 @@ class LinkEndpoint:
         prev = self._latest
         if prev is not None and s.t_us <= prev.t_us:
             return "stale"
-        if float(np.linalg.norm(s.v_W)) > c.max_speed_m_s:
+        if math.hypot(*v) > c.max_speed_m_s:
             return "implausible"
         if prev is not None:
             dt = (s.t_us - prev.t_us) * 1e-6
             allow = c.max_jump_m + min(0.5 * c.max_accel_m_s2 * dt * dt, 2.0 * c.max_speed_m_s * dt)
-            if float(np.linalg.norm(s.p_W - (prev.p_W + prev.v_W * dt))) > allow:
+            pp, pv = prev.p_W.tolist(), prev.v_W.tolist()
+            if math.hypot(*(p[i] - (pp[i] + pv[i] * dt) for i in range(3))) > allow:
                 return "implausible"
         return None
 
