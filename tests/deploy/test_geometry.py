@@ -20,8 +20,8 @@ def test_reference_points_match_the_world() -> None:
             v_C = np.array([0.0, 0.0, 1.0 if k < 30 else 0.0])
             w.sitl_step(np.full(3, np.nan), np.array([2.0, -1.0, 0.5]), v_C + np.array([1.0, 0.5, 0.0]), True)
             st = w._true_state()
-            body = w.qpos[0] - w.origin[0, None, :]
-            p_M_body, p_C_body = body[0, :3], body[1, :3]
+            body = w.qpos[0, :, :3] - w.origin[0]
+            p_M_body, p_C_body = body[0], body[1]
             R_M, R_C = quat_to_rotmat(w.qpos[0, 0, 3:]), quat_to_rotmat(w.qpos[0, 1, 3:])
             tilted |= bool(np.degrees(np.arccos(np.clip(R_M[2, 2], -1, 1))) > 3.0)
             assert np.allclose(deck_centre_from_body(p_M_body, R_M, cfg), st["p_M"][0], atol=1e-9)
