@@ -461,6 +461,7 @@ def test_camera_hook(cfg: SkydockConfig) -> None:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     r = Rig(cfg, camera_port=port)
+    b, c = r.bridge, r.clients[1]
     try:
         client = CameraStreamClient("127.0.0.1", port)
         r.start()
@@ -469,7 +470,23 @@ def test_camera_hook(cfg: SkydockConfig) -> None:
         frame = client.read(2.0)
         assert frame is not None and frame.image.shape[:2] == (cfg.vision.camera.height_px, cfg.vision.camera.width_px)
         assert frame.capture_time_us in (100_000, 150_000) and frame.index in (2, 3)
-        assert float(np.std(frame.image)) > 5.0  # the deck's marker under the seated child's camera
+        assert float(np.std(frame.image)) == 0.0  # seated, 8 cm above the deck: the marker cannot be in view
+        # the child climbs off the deck: its camera sees the marker
+        r.ack(0, MAV.MAV_CMD_DO_GRIPPER, 1, MAV.GRIPPER_ACTION_RELEASE)
+
+        def stream() -> None:
+            c.velocity((0.0, 0.0, -1.0), b.time_boot_ms)
+
+        stream()
+        b.poll(0.5)
+        custom = float(MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        assert r.ack(1, MAV.MAV_CMD_DO_SET_MODE, custom, *px4.main_sub("OFFBOARD")) == MAV.MAV_RESULT_ACCEPTED
+        assert r.ack(1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == MAV.MAV_RESULT_ACCEPTED
+        r.until(lambda: b.camera_rendered > 0, 60, stream)
+        time.sleep(0.1)
+        frame = client.read(2.0)
+        assert frame is not None and frame.capture_time_us == round(b.t_s * 1e6)
+        assert float(np.std(frame.image)) > 5.0  # the deck's marker under the child's camera
         client.close()
     finally:
         r.close()

@@ -227,6 +227,7 @@ class SitlBridge:
         self.camera: Any = None
         self.radio: Any = None
         self.camera_frames = 0
+        self.camera_rendered = 0
         self.camera_port, self.radio_port = camera_port, radio_port
         try:
             self.endpoints = [Endpoint(CARRIER, self.base_port), Endpoint(CHILD, self.base_port)]
@@ -251,6 +252,8 @@ class SitlBridge:
         self.flags_seen: set[str] = set()
         self.attempts = 0
         self._ended_at: float | None = None
+        self._cache: tuple[Any, np.ndarray] = (None, np.zeros((3, 2)))
+        self._q_cache: tuple[int, np.ndarray] = (-1, np.zeros((2, 4)))
         self._started = False
         for ep in self.endpoints:
             ep.intervals = {k: self._interval(hz) for k, hz in DEFAULT_RATES_HZ.items()}
@@ -275,6 +278,9 @@ class SitlBridge:
         from skydock.vision.render import FastRenderer
 
         self.renderer = FastRenderer(self.cfg)
+        cam = self.cfg.vision.camera
+        self.blank = np.full((cam.height_px, cam.width_px), 128, dtype=np.uint8)
+        self.max_range2 = float(self.cfg.sensors.marker.max_range_m) ** 2
         self.mount = CameraMount.from_config(self.cfg.vision.camera, self.cfg.rigid_world.seated_com_height_m)
         self.camera = CameraStreamServer(HOST, int(port)).start()
 
@@ -306,9 +312,12 @@ class SitlBridge:
 
         R_W_B, p_com, R_W_D, p_D = self.world.camera_pose()
         R_D_C, p_D_C = camera_in_deck(R_W_B, p_com, R_W_D, p_D, self.mount)
-        if p_D_C[2] <= 0.0:  # the camera below the deck plane sees no deck: not drawn
-            return
-        image = self.renderer.render(R_D_C, p_D_C, rng=self.rng_camera)
+        visible = float(p_D_C @ p_D_C) <= self.max_range2 and self.renderer.marker_in_frame(R_D_C, p_D_C)
+        if visible:
+            image = self.renderer.render(R_D_C, p_D_C, rng=self.rng_camera)
+            self.camera_rendered += 1
+        else:  # as in the loop (vision.in_loop): a frame whose marker cannot be in view is a miss, not drawn
+            image = self.blank
         self.camera.publish(image, round(self.world.t_s * 1e6), self.steps)
         self.camera_frames += 1
 
@@ -461,6 +470,20 @@ class SitlBridge:
                 if every > 0 and k % every == 0:
                     self._send_message(ep, name)
 
+    def _geodetic(self) -> np.ndarray:
+        """(3, 2) latitude, longitude (deg) and ellipsoidal height (m) of both RTK fixes of this step (cached)."""
+        key = ("geo", self.steps)
+        if self._cache[0] != key:
+            p = self.world.sensed.p_body_W
+            self._cache = (key, np.array(pymap3d.enu2geodetic(p[:, 0], p[:, 1], p[:, 2], *self.origin)))
+        return self._cache[1]
+
+    def _q_frd_ned(self) -> np.ndarray:
+        """(2, 4) both attitudes FRD -> NED of this step (cached)."""
+        if self._q_cache[0] != self.steps:
+            self._q_cache = (self.steps, np.asarray(quat_flu_enu_to_frd_ned(self.world.sensed.quat_wxyz)))
+        return self._q_cache[1]
+
     def _send_message(self, ep: Endpoint, name: str) -> None:
         i = ep.spec.instance
         veh = self.vehicles[i]
@@ -488,11 +511,11 @@ class SitlBridge:
             )  # fmt: skip
         elif name in ("GPS_RAW_INT", "GLOBAL_POSITION_INT"):
             p, v = s.p_body_W[i], s.v_body_W[i]
-            lat, lon, h = pymap3d.enu2geodetic(p[0], p[1], p[2], *self.origin)
+            lat, lon, h = self._geodetic()[:, i]
             lat_i, lon_i, alt_mm = round(lat * 1e7), round(lon * 1e7), round(h * 1e3)
             v_ned = px4.enu_to_ned(v)
             if name == "GLOBAL_POSITION_INT":
-                yaw = float(yaw_ned_rad(quat_flu_enu_to_frd_ned(s.quat_wxyz[i])))
+                yaw = float(yaw_ned_rad(self._q_frd_ned()[i]))
                 hdg = round(math.degrees(yaw) * 100.0) % 36000
                 rel_mm = round((p[2] - veh.home_W_m[2]) * 1e3)
                 vx, vy, vz = (int(np.clip(round(c * 100.0), -32768, 32767)) for c in v_ned)
@@ -507,7 +530,7 @@ class SitlBridge:
                     round(rtk.sigma_vertical_m * 1e3), round(rtk.velocity_sigma_m_s * 1e3), 0, 0,
                 )  # fmt: skip
         elif name == "ATTITUDE_QUATERNION":
-            q = quat_flu_enu_to_frd_ned(s.quat_wxyz[i])
+            q = self._q_frd_ned()[i]
             w = s.omega_B[i]
             mav.attitude_quaternion_send(tb, *(float(x) for x in q), float(w[0]), float(-w[1]), float(-w[2]))
         elif name == "DISTANCE_SENSOR":
@@ -711,7 +734,7 @@ class SitlBridge:
             "ignored_messages": dict(self.stats.ignored),
         }
         if self.camera is not None:
-            out["camera"] = {"port": self.camera.port, "frames": self.camera_frames}
+            out["camera"] = {"port": self.camera.port, "frames": self.camera_frames, "rendered": self.camera_rendered}
         if self.radio is not None:
             out["radio"] = {"carrier_port": self.radio.carrier_port, "child_port": self.radio.child_port,
                             "outages": self.outages, **self.radio.stats()}  # fmt: skip
