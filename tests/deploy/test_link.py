@@ -92,8 +92,13 @@ def attacker(child: LinkEndpoint) -> Iterator[Callable[[bytes], None]]:
     s.close()
 
 
-def state(t_us: int, p: tuple[float, float, float] = (10.0, -4.0, 12.0), v=(1.0, 0.5, -0.2), **kw: int) -> LinkState:
-    return LinkState(t_us, np.array(p), np.array(v), kw.pop("phase", int(Phase.RETURN)), **kw)
+P0, V0 = np.array([10.0, -4.0, 12.0]), np.array([1.0, 0.5, -0.2])
+
+
+def state(t_us: int, p: tuple[float, float, float] | None = None, v=None, **kw: int) -> LinkState:
+    """A state at ``t_us``; by default on the straight track through ``P0`` at ``T0_US`` with velocity ``V0``."""
+    pos = P0 + V0 * (t_us - T0_US) * 1e-6 if p is None else np.array(p)
+    return LinkState(t_us, pos, V0 if v is None else np.array(v), kw.pop("phase", int(Phase.RETURN)), **kw)
 
 
 def forger(key: bytes | None, sysid: int = CARRIER, link_id: int = 0, t_us: int = T0_US) -> mavlink2.MAVLink:
@@ -107,23 +112,65 @@ def forger(key: bytes | None, sysid: int = CARRIER, link_id: int = 0, t_us: int 
     return mav
 
 
+def establish(child: LinkEndpoint, send: Callable[[LinkState], None], clock: Clock) -> None:
+    """Two states on the track 50 ms apart (the second confirms the first): both accepted; clock at the second."""
+    n = child.counters()["accepted"]
+    send(state(clock()))
+    clock.advance(0.05)
+    send(state(clock()))
+    wait_for(lambda: child.counters()["accepted"] == n + 2, child)
+
+
 def test_right_key_accepted_both_ways_in_the_shared_frame(
     carrier: LinkEndpoint, child: LinkEndpoint, clock: Clock
 ) -> None:
+    first = state(clock(), flags=FLAG_DOCK_Q | FLAG_LATCH_ARMED, attempt=2, phase=int(Phase.TERMINAL))
+    carrier.send(first)
+    clock.advance(0.05)
     s = state(clock(), flags=FLAG_DOCK_Q | FLAG_LATCH_ARMED, attempt=2, phase=int(Phase.TERMINAL))
     carrier.send(s)
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
+    wait_for(lambda: child.counters()["accepted"] == 2, child)
     got = child.latest()
     assert got is not None
     assert got.t_us == s.t_us and (got.phase, got.flags, got.attempt) == (int(Phase.TERMINAL), 3, 2)
     np.testing.assert_allclose(got.p_W, s.p_W, atol=1e-5)  # float32 on the wire
     np.testing.assert_allclose(got.v_W, s.v_W, atol=1e-6)
     # the child answers (udpin replies to the address it heard from)
-    clock.advance(0.05)
-    child.send(state(clock(), p=(9.0, -4.0, 11.5), phase=int(Phase.VERIFY)))
-    wait_for(lambda: carrier.counters()["accepted"] == 1, carrier)
+    for _ in range(2):
+        clock.advance(0.05)
+        child.send(state(clock(), p=(9.0, -4.0, 11.5), v=(0.0, 0.0, 0.0), phase=int(Phase.VERIFY)))
+    wait_for(lambda: carrier.counters()["accepted"] == 2, carrier)
     assert carrier.latest() is not None and carrier.latest().phase == int(Phase.VERIFY)  # type: ignore[union-attr]
     assert {k: v for k, v in child.counters().items() if k != "accepted"} == dict.fromkeys(REASONS, 0)
+
+
+def test_a_first_state_waits_for_its_streams_confirmation(
+    child: LinkEndpoint, attacker: Callable[[bytes], None], clock: Clock
+) -> None:
+    genuine, faulty = forger(KEY), forger(KEY, link_id=9)  # a second signed stream of the peer (a faulty sender)
+    seen: list[LinkState] = []
+    child.on_accept = seen.append
+    attacker(encode_state(genuine, state(clock())))
+    wait_for(lambda: child.messages == 2, child)
+    assert child.latest() is None and child.counters()["accepted"] == 0  # alone it is not yet believed
+    clock.advance(0.02)  # another stream's state on the track does not confirm it
+    attacker(encode_state(faulty, state(clock(), p=tuple(P0 + V0 * 0.02 + [3.0, 0.0, 0.0]))))
+    wait_for(lambda: child.messages == 4, child)
+    assert child.latest() is None
+    clock.advance(0.03)
+    attacker(encode_state(genuine, state(clock())))  # the genuine stream's next state agrees: both accepted
+    wait_for(lambda: child.counters()["accepted"] == 2, child)
+    assert [s.t_us for s in seen] == [T0_US, clock()]
+    assert child.counters()["stale"] == 1  # the faulty candidate, older than the state now accepted
+    # a contradicted candidate: the stream's next state disagrees with it
+    clock.advance(5.0)
+    for mav in (genuine, faulty):
+        mav.signing.timestamp = signing_timestamp(clock())
+    attacker(encode_state(faulty, state(clock(), p=(0.0, 0.0, 0.0))))
+    clock.advance(0.05)
+    attacker(encode_state(faulty, state(clock(), p=(40.0, 0.0, 0.0), v=(0.0, 0.0, 0.0))))
+    wait_for(lambda: child.counters()["implausible"] == 1, child)
+    assert child.latest() is not None and child.latest().t_us == seen[-1].t_us  # type: ignore[union-attr]
 
 
 def test_wire_format_odometry_ned_and_debug_vect_signed(clock: Clock) -> None:
@@ -159,8 +206,10 @@ def test_attitude_round_trip_and_a_non_unit_quaternion_rejected(
 ) -> None:
     mav = forger(KEY)
     q = np.asarray(quat_from_yaw(np.array([0.7])))[0]  # body FLU -> world ENU, yawed 0.7 rad from east
-    attacker(encode_state(mav, LinkState(clock(), np.zeros(3), np.zeros(3), int(Phase.TERMINAL), q_W_B=q)))
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
+    for _ in range(2):
+        attacker(encode_state(mav, LinkState(clock(), np.zeros(3), np.zeros(3), int(Phase.TERMINAL), q_W_B=q)))
+        clock.advance(0.05)
+    wait_for(lambda: child.counters()["accepted"] == 2, child)
     got = child.latest()
     assert got is not None and got.q_W_B is not None
     assert abs(float(np.dot(got.q_W_B, q))) == pytest.approx(1.0, abs=1e-6)
@@ -183,7 +232,7 @@ def test_attitude_round_trip_and_a_non_unit_quaternion_rejected(
     )
     dbg = mavlink2.MAVLink_debug_vect_message(b"SKD_STATE", clock() + 50_000, float(Phase.TERMINAL), 0.0, 0.0)
     attacker(odo.pack(mav) + dbg.pack(mav))
-    wait_for(lambda: total(child) == 2, child)
+    wait_for(lambda: total(child) == 3, child)
     assert child.counters()["implausible"] == 1 and child.latest() is got
 
 
@@ -209,24 +258,25 @@ def test_forged_future_timestamp_does_not_block_the_genuine_stream(
     far = forger(OTHER_KEY, t_us=clock() + 3600 * 10**6)
     attacker(encode_state(far, state(clock())))
     wait_for(lambda: child.counters()["bad_signature"] == 2, child)
-    carrier.send(state(clock()))
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
+    establish(child, carrier.send, clock)
     assert child.counters()["replayed"] == 0
 
 
 def test_replay_byte_identical_rejected(child: LinkEndpoint, attacker: Callable[[bytes], None], clock: Clock) -> None:
     genuine = forger(KEY)
+    establish(child, lambda st: attacker(encode_state(genuine, st)), clock)
+    clock.advance(0.05)
     first = encode_state(genuine, state(clock()))
     attacker(first)
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
+    wait_for(lambda: child.counters()["accepted"] == 3, child)
     clock.advance(0.05)
     attacker(first)  # the same bytes again, well within max_age_s
     wait_for(lambda: child.counters()["replayed"] == 2, child)
     clock.advance(0.05)
     genuine.signing.timestamp = signing_timestamp(clock())
-    attacker(encode_state(genuine, state(clock(), p=(10.1, -3.95, 11.99))))
+    attacker(encode_state(genuine, state(clock())))
     attacker(first)
-    wait_for(lambda: child.counters()["replayed"] == 4 and child.counters()["accepted"] == 2, child)
+    wait_for(lambda: child.counters()["replayed"] == 4 and child.counters()["accepted"] == 4, child)
     assert child.latest() is not None and child.latest().t_us == clock()  # type: ignore[union-attr]
 
 
@@ -246,11 +296,12 @@ def test_stale_and_future_states_rejected(child: LinkEndpoint, attacker: Callabl
         attacker(encode_state(mav, state(clock() + dt_us)))
     wait_for(lambda: total(child) == 2, child)
     assert child.counters()["stale"] == 2 and child.latest() is None
-    # within the age, accepted; then one not newer than it is stale too
-    attacker(encode_state(mav, state(clock() - 1000)))
+    # within the age, accepted (the second confirms the first); then one not newer than it is stale too
     attacker(encode_state(mav, state(clock() - 2000)))
-    wait_for(lambda: total(child) == 4, child)
-    assert child.counters()["accepted"] == 1 and child.counters()["stale"] == 3
+    attacker(encode_state(mav, state(clock() - 1000)))
+    attacker(encode_state(mav, state(clock() - 1500)))
+    wait_for(lambda: total(child) == 5, child)
+    assert child.counters()["accepted"] == 2 and child.counters()["stale"] == 3
     assert child.latest() is not None and child.latest().t_us == clock() - 1000  # type: ignore[union-attr]
 
 
@@ -258,37 +309,41 @@ def test_implausible_rejected_and_never_the_reference(
     child: LinkEndpoint, attacker: Callable[[bytes], None], clock: Clock
 ) -> None:
     mav = forger(KEY)
-    p0, v0 = np.array([10.0, -4.0, 12.0]), np.array([1.0, 0.5, -0.2])
-    attacker(encode_state(mav, state(clock(), tuple(p0), tuple(v0))))
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
+    establish(child, lambda st: attacker(encode_state(mav, st)), clock)
+    ref = child.latest()
+    assert ref is not None
+    t = clock()
+    on_track = [P0 + V0 * (t + dt - T0_US) * 1e-6 for dt in range(0, 100_001, 10_000)]
     bad = [
-        state(clock() + 50_000, tuple(p0 + v0 * 0.05 + [1.5, 0.0, 0.0]), tuple(v0)),  # a 1.5 m jump
-        state(clock() + 60_000, tuple(p0 + v0 * 0.06), (16.0, 0.0, 0.0)),  # above 15 m/s
-        state(clock() + 70_000, (math.nan, 0.0, 0.0), tuple(v0)),
-        state(clock() + 80_000, tuple(p0), (math.inf, 0.0, 0.0)),
-        state(clock() + 90_000, tuple(p0 + v0 * 0.09), tuple(v0), phase=77),  # no such phase
+        state(t + 50_000, tuple(on_track[5] + [1.5, 0.0, 0.0])),  # a 1.5 m jump
+        state(t + 60_000, tuple(on_track[6]), (16.0, 0.0, 0.0)),  # above 15 m/s
+        state(t + 70_000, (math.nan, 0.0, 0.0)),
+        state(t + 80_000, tuple(on_track[8]), (math.inf, 0.0, 0.0)),
+        state(t + 90_000, phase=77),  # no such phase
     ]
     for s in bad:
         attacker(encode_state(mav, s))
-    wait_for(lambda: total(child) == 6, child)
+    wait_for(lambda: total(child) == 7, child)
     assert child.counters()["implausible"] == 5
-    assert child.latest() is not None and child.latest().t_us == clock()  # type: ignore[union-attr]
-    # the reference is still the first state: one on its extrapolated path is accepted
-    good = state(clock() + 100_000, tuple(p0 + v0 * 0.1 + [0.3, 0.0, 0.0]), tuple(v0))
-    attacker(encode_state(mav, good))
-    wait_for(lambda: child.counters()["accepted"] == 2, child)
+    assert child.latest() is ref
+    # the reference is still the last accepted state: one on its extrapolated path is accepted
+    attacker(encode_state(mav, state(t + 100_000, tuple(on_track[10] + [0.3, 0.0, 0.0]))))
+    wait_for(lambda: child.counters()["accepted"] == 3, child)
 
 
-def test_jump_allowance_grows_with_the_gap(
+def test_after_a_gap_the_link_reacquires_a_moved_vehicle(
     child: LinkEndpoint, attacker: Callable[[bytes], None], clock: Clock
 ) -> None:
     mav = forger(KEY)
-    attacker(encode_state(mav, state(clock(), (0.0, 0.0, 10.0), (0.0, 0.0, 0.0))))
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
-    clock.advance(2.0)  # an outage: 2 s later the vehicle is 3 m away (within 1 + 6 * 2**2 / 2 m)
+    establish(child, lambda st: attacker(encode_state(mav, st)), clock)
+    clock.advance(2.0)  # an outage: 2 s later the vehicle is 3 m off the extrapolated track, now hovering
     mav.signing.timestamp = signing_timestamp(clock())
-    attacker(encode_state(mav, state(clock(), (3.0, 0.0, 10.0), (0.0, 0.0, 0.0))))
-    wait_for(lambda: child.counters()["accepted"] == 2, child)
+    p = P0 + V0 * (clock() - T0_US) * 1e-6 + [3.0, 0.0, 0.0]
+    attacker(encode_state(mav, state(clock(), tuple(p), (0.0, 0.0, 0.0))))
+    clock.advance(0.05)
+    attacker(encode_state(mav, state(clock(), tuple(p), (0.0, 0.0, 0.0))))
+    wait_for(lambda: child.counters()["accepted"] == 4, child)
+    assert child.latest() is not None and child.latest().t_us == clock()  # type: ignore[union-attr]
 
 
 def test_wrong_source_and_other(child: LinkEndpoint, attacker: Callable[[bytes], None], clock: Clock) -> None:
@@ -307,8 +362,7 @@ def test_wrong_source_and_other(child: LinkEndpoint, attacker: Callable[[bytes],
 
 def test_link_loss_age_grows(carrier: LinkEndpoint, child: LinkEndpoint, clock: Clock) -> None:
     assert math.isinf(child.age_s(clock()))
-    carrier.send(state(clock()))
-    wait_for(lambda: child.counters()["accepted"] == 1, child)
+    establish(child, carrier.send, clock)
     ages = []
     for _ in range(3):
         clock.advance(0.4)

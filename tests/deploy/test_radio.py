@@ -146,15 +146,15 @@ def test_outage_on_the_sim_clock_and_the_link_age_grows() -> None:
         child = LinkEndpoint(f"udpout:127.0.0.1:{r.child_port}", KEY, CHILD, CARRIER, cfg, clock.utc_us)
         child.send(_state(clock, 0.0))  # the relay learns the child's address
         until(lambda: r.stats()["child_to_carrier"]["received"] == 1)
-        ages, accepted = [], []
+        ages, accepted, delivered = [], [], 0
         for k in range(60):  # 3 s of 20 Hz lockstep
             clock.t_s = 0.05 * k
             carrier.send(_state(clock, clock.t_s))
             until(lambda k=k: r.stats()["carrier_to_child"]["received"] == k + 1)
-            if not r.in_outage(clock.t_s):
-                until(lambda: child.latest() is not None and child.latest().t_us == clock.utc_us(), child.poll)  # type: ignore[union-attr]
-            else:
-                child.poll()
+            if not r.in_outage(clock.t_s):  # delivered: wait until the child has read it (two messages)
+                delivered += 1
+                until(lambda n=delivered: child.messages == 2 * n, child.poll)
+            child.poll()
             accepted.append(child.counters()["accepted"])
             ages.append(child.age_s(clock.utc_us()))
         carrier.close()
@@ -166,6 +166,7 @@ def test_outage_on_the_sim_clock_and_the_link_age_grows() -> None:
     out_ages = [ages[k] for k in in_window]
     assert out_ages == pytest.approx([0.05 * (i + 1) for i in range(20)])  # grows through the outage
     assert out_ages[-1] > 1.0 - 1e-9  # beyond mission.link.timeout_s: the supervisor's link hold
+    assert ages[40] == pytest.approx(1.05)  # the first state after it waits for the next one's confirmation
     assert ages[-1] == pytest.approx(0.0)  # back after it
 
 

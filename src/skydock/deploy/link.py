@@ -36,19 +36,26 @@ Acceptance, in order (each rejection counted once under its reason, :meth:`LinkE
 ``unsigned``, ``bad_signature``, ``replayed`` (per MAVLink message); ``wrong_source`` (a signed
 message from another system than the peer's); ``other`` (malformed, CRC error, a message the
 link does not carry, an unpaired half); then per complete state: ``implausible`` (NaN/inf in
-position or velocity, an attitude that is not a unit quaternion, a phase that is not a :class:`Phase`, flags or attempt not an integer in [0, 2**24)), ``stale``
-(``|clock_us() - t_us| > max_age_s``, or not newer than the latest accepted state),
-``implausible`` (speed above ``max_speed_m_s``; position further from the previous accepted state
-extrapolated to ``t_us`` than ``max_jump_m + min(max_accel_m_s2 dt**2 / 2, 2 max_speed_m_s dt)``,
-``dt`` the time between the two states, so the link recovers after an outage or a genuine RTK
-jump). A rejected state is never :meth:`LinkEndpoint.latest` and never the plausibility reference.
-The first state (nothing accepted yet) is checked for all but the jump.
+position or velocity, an attitude that is not a unit quaternion, a phase that is not a
+:class:`Phase`, flags or attempt not an integer in [0, 2**24)); ``stale`` (``|clock_us() - t_us|
+> max_age_s``, or not newer than the latest accepted state); ``implausible`` (speed above
+``max_speed_m_s``); then the jump rule against a reference: with a *fresh* reference (the latest
+accepted state at most ``max_age_s`` older), the position must lie within ``max_jump_m +
+max_accel_m_s2 dt**2 / 2`` of the reference extrapolated to ``t_us`` (else ``implausible``).
+Without one (the first state, or after an outage or a burst of rejections) a state is judged
+against the previous state *of its own signing stream* (link id, system, component): it waits as
+a candidate and is accepted, with the candidate, when the stream's next state agrees with it by
+the same rule; a candidate that the next state contradicts is counted ``implausible``. So the
+link recovers from an outage or a genuine RTK jump one period later, while a faulty sender's
+jumps are accepted neither against a fresh reference nor alone. A rejected state is never
+:meth:`LinkEndpoint.latest` and never a reference.
 
 Flags (bit field, bits 4-23 reserved and sent 0, ignored by receivers): see ``FLAG_*``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
 import time
@@ -85,6 +92,7 @@ REASONS: tuple[str, ...] = (
     "other",
 )
 URL_SCHEMES: tuple[str, ...] = ("udpin", "udpout", "udp")
+RCVBUF_BYTES = 1 << 20  # asked of the kernel (it caps the request at net.core.rmem_max)
 
 _NAN_COV = [math.nan] + [0.0] * 20
 _PHASES = frozenset(int(p) for p in Phase)
@@ -223,6 +231,7 @@ class _SignedMAVLink(mavlink2.MAVLink):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.reject_reason: str | None = None
+        self.link_id_seen = 0  # signing link id of the last message whose signature was accepted
 
     def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
         s = self.signing
@@ -238,6 +247,7 @@ class _SignedMAVLink(mavlink2.MAVLink):
         if not super().check_signature(msgbuf, srcSystem, srcComponent):
             self.reject_reason = "replayed"
             return False
+        self.link_id_seen = msgbuf[-13]  # where pymavlink's check reads it: the stream's first key
         return True
 
 
@@ -308,6 +318,8 @@ class LinkEndpoint:
             )
         except OSError as exc:
             raise SkydockError(f"link url {url!r}: cannot open the socket ({exc.strerror or exc})") from None
+        with contextlib.suppress(OSError):  # room for a burst (a flood of forgeries must not crowd out the genuine)
+            self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         # pymavlink's connection picks its parser from a process-wide dialect switch; the link always speaks
         # MAVLink 2 (common dialect) with its own parser, and never switches protocol on the first byte
         self._mav = _SignedMAVLink(self._conn, srcSystem=self.own_sysid, srcComponent=COMPANION_COMPONENT)
@@ -325,7 +337,8 @@ class LinkEndpoint:
         self._counts = dict.fromkeys(("accepted", *REASONS), 0)
         self._latest: LinkState | None = None
         self._latest_rx_us: int | None = None
-        self._pending: dict[tuple[int, str], Any] = {}
+        self._pending: dict[tuple[tuple[int, int, int], str], Any] = {}  # (stream, "odo" | "dbg") -> half
+        self._candidates: dict[tuple[int, int, int], LinkState] = {}  # stream -> state awaiting confirmation
         self.sent = 0
         self.messages = 0  # MAVLink messages parsed (good or bad)
 
@@ -380,35 +393,45 @@ class LinkEndpoint:
         if kind == "BAD_DATA":
             self._counts[reason or "other"] += 1
             return
-        src = (m.get_srcSystem(), m.get_srcComponent())
-        if src[0] != self.peer_sysid:
+        stream = (int(self._mav.link_id_seen), m.get_srcSystem(), m.get_srcComponent())
+        if stream[1] != self.peer_sysid:
             self._counts["wrong_source"] += 1
             return
         if kind == "ODOMETRY":
             if m.frame_id != mavlink2.MAV_FRAME_LOCAL_NED or m.child_frame_id != mavlink2.MAV_FRAME_LOCAL_NED:
                 self._counts["other"] += 1
                 return
-            self._half(src, "odo", m, "dbg")
+            self._half(stream, "odo", m, "dbg")
         elif kind == "DEBUG_VECT" and m.name == STATE_NAME:
-            self._half(src, "dbg", m, "odo")
+            self._half(stream, "dbg", m, "odo")
         else:
             self._counts["other"] += 1
 
-    def _half(self, src: tuple[int, int], kind: str, m: Any, other: str) -> None:
-        mate = self._pending.get((src[0], other))
+    def _half(self, stream: tuple[int, int, int], kind: str, m: Any, other: str) -> None:
+        mate = self._pending.get((stream, other))
         if mate is not None and mate.time_usec == m.time_usec:
-            del self._pending[(src[0], other)]
+            del self._pending[(stream, other)]
             odo, dbg = (m, mate) if kind == "odo" else (mate, m)
-            self._consider(_state_from(odo, dbg))
+            self._consider(_state_from(odo, dbg), stream)
             return
-        if self._pending.get((src[0], kind)) is not None:
+        if self._pending.get((stream, kind)) is not None:
             self._counts["other"] += 1  # an unpaired half, replaced
-        self._pending[(src[0], kind)] = m
+        self._pending[(stream, kind)] = m
+
+    def _agrees(self, ref: LinkState, s: LinkState) -> bool:
+        """``s`` is within the jump allowance of ``ref`` extrapolated to its time, at most ``max_age_s`` later."""
+        c = self.cfg
+        dt = (s.t_us - ref.t_us) * 1e-6
+        if not 0.0 < dt <= c.max_age_s:
+            return False
+        p, pp, pv = s.p_W.tolist(), ref.p_W.tolist(), ref.v_W.tolist()  # plain floats: faster than numpy here
+        miss = math.hypot(*(p[i] - (pp[i] + pv[i] * dt) for i in range(3)))
+        return miss <= c.max_jump_m + 0.5 * c.max_accel_m_s2 * dt * dt
 
     def _verdict(self, s: LinkState, now_us: int) -> str | None:
+        """The rules a state must pass on its own (the jump rule needs a reference: :meth:`_consider`)."""
         c = self.cfg
-        p, v = s.p_W.tolist(), s.v_W.tolist()  # three numbers each: plain floats are faster than numpy here
-        if not all(map(math.isfinite, p + v)):
+        if not all(map(math.isfinite, s.p_W.tolist() + s.v_W.tolist())):
             return "implausible"
         if s.q_W_B is not None and not all(map(math.isfinite, s.q_W_B.tolist())):
             return "implausible"
@@ -416,27 +439,44 @@ class LinkEndpoint:
             return "implausible"
         if abs(now_us - s.t_us) > c.max_age_s * 1e6:
             return "stale"
-        prev = self._latest
-        if prev is not None and s.t_us <= prev.t_us:
+        if self._latest is not None and s.t_us <= self._latest.t_us:
             return "stale"
-        if math.hypot(*v) > c.max_speed_m_s:
+        if math.hypot(*s.v_W.tolist()) > c.max_speed_m_s:
             return "implausible"
-        if prev is not None:
-            dt = (s.t_us - prev.t_us) * 1e-6
-            allow = c.max_jump_m + min(0.5 * c.max_accel_m_s2 * dt * dt, 2.0 * c.max_speed_m_s * dt)
-            pp, pv = prev.p_W.tolist(), prev.v_W.tolist()
-            if math.hypot(*(p[i] - (pp[i] + pv[i] * dt) for i in range(3))) > allow:
-                return "implausible"
         return None
 
-    def _consider(self, s: LinkState) -> None:
+    def _consider(self, s: LinkState, stream: tuple[int, int, int]) -> None:
         now_us = int(self.clock_us())
         why = self._verdict(s, now_us)
         if why is not None:
             self._counts[why] += 1
             return
+        prev = self._latest
+        if prev is not None and s.t_us - prev.t_us <= self.cfg.max_age_s * 1e6:  # a fresh reference
+            if not self._agrees(prev, s):
+                self._counts["implausible"] += 1
+                return
+            self._accept(s, now_us)
+            return
+        # no fresh reference (the first state, or after a gap): the stream's next state must confirm it
+        cand = self._candidates.pop(stream, None)
+        if cand is not None and self._agrees(cand, s):
+            if abs(now_us - cand.t_us) <= self.cfg.max_age_s * 1e6 and (prev is None or cand.t_us > prev.t_us):
+                self._accept(cand, now_us)
+            else:
+                self._counts["stale"] += 1
+            self._accept(s, now_us)
+            return
+        if cand is not None:
+            self._counts["implausible"] += 1  # the next state of its own stream disagreed with it
+        self._candidates[stream] = s
+
+    def _accept(self, s: LinkState, now_us: int) -> None:
         self._counts["accepted"] += 1
         self._latest, self._latest_rx_us = s, now_us
+        for key in [k for k, c in self._candidates.items() if c.t_us <= s.t_us]:
+            del self._candidates[key]  # superseded: not newer than the latest accepted
+            self._counts["stale"] += 1
         if self.on_accept is not None:
             self.on_accept(s)
 
@@ -452,7 +492,9 @@ class LinkEndpoint:
         """``accepted`` (states) and one count per rejection reason (:data:`REASONS`; see the module docstring).
 
         ``unsigned``, ``bad_signature``, ``replayed``, ``wrong_source`` and ``other`` count MAVLink messages (a
-        state is two); ``accepted``, ``stale`` and ``implausible`` count complete states.
+        state is two); ``accepted``, ``stale`` and ``implausible`` count complete states. A state waiting for its
+        stream's confirmation is counted once that comes (accepted) or does not (implausible, or stale when a
+        newer state was accepted meanwhile).
         """
         return dict(self._counts)
 

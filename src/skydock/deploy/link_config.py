@@ -38,16 +38,17 @@ class LinkConfig:
         unit="m",
         lo=0.01,
         hi=100.0,
-        doc="A state further than this (plus the max_accel_m_s2 allowance) from the previous accepted one "
-        "extrapolated to its time is rejected as implausible (a spoofed or corrupted position). skydock's choice: "
-        "well above RTK noise and one 20 Hz period of motion.",
+        doc="A state further than this (plus max_accel_m_s2 dt^2 / 2) from the previous accepted one extrapolated "
+        "to its time is rejected as implausible (a spoofed or corrupted position). Without an accepted state in the "
+        "last max_age_s (start, outage) a state is accepted only when the next state of its signing stream agrees "
+        "with it by this rule. skydock's choice: well above RTK noise and one 20 Hz period of motion.",
     )
     max_accel_m_s2: float = param(
         6.0,
         unit="m/s^2",
         lo=0.1,
         hi=100.0,
-        doc="Acceleration bound that widens the jump allowance with the gap since the previous accepted state: "
-        "max_jump_m + min(a dt^2 / 2, 2 max_speed_m_s dt), so a link that comes back after an outage is accepted "
-        "again. skydock's choice: above a multirotor's sustained horizontal acceleration.",
+        doc="Acceleration bound that widens the jump allowance by a dt^2 / 2 for the time dt (at most max_age_s) "
+        "between a state and its reference. skydock's choice: above a multirotor's sustained horizontal "
+        "acceleration.",
     )
