@@ -67,9 +67,17 @@ def _open(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
     if args.role == "child":
         from skydock.controllers.onnx_policy import load_runtime_policy
         from skydock.controllers.policy import SHIPPED_POLICIES, shipped_policy_path
+        from skydock.controllers.registry import CONTROLLER_NAMES, make_controller
 
-        path = shipped_policy_path(args.policy) if args.policy in SHIPPED_POLICIES else Path(args.policy)
-        policy = load_runtime_policy(path, args.runtime)
+        if args.policy in SHIPPED_POLICIES:
+            policy = load_runtime_policy(shipped_policy_path(args.policy), args.runtime)
+        elif args.policy in CONTROLLER_NAMES:  # a classical controller (pd with the shipped tuned gains)
+            from skydock.commands.evaluate import resolve_pd_gains
+
+            cfg = resolve_pd_gains(cfg, [args.policy], None)[0]
+            policy = make_controller(args.policy, cfg)
+        else:
+            policy = load_runtime_policy(Path(args.policy), args.runtime)
     instance = px4.CARRIER_INSTANCE if args.role == "carrier" else px4.CHILD_INSTANCE
     if args.instance is not None:
         instance = args.instance
@@ -161,7 +169,7 @@ def _companion(args: argparse.Namespace) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
         try:
-            node.run(duration_s=args.duration, stop=stop)
+            why = node.run(duration_s=args.duration, stop=stop)
         finally:
             node.close()
         summary = node.summary()
@@ -169,8 +177,9 @@ def _companion(args: argparse.Namespace) -> int:
             out = Path(args.out)
             out.mkdir(parents=True, exist_ok=True)
             node.write_summary(out / "companion.json")
-        print(json.dumps({k: summary[k] for k in ("role", "final_phase", "ticks", "setpoints") if k in summary}))
-        return 0
+        keys = ("role", "final_phase", "ticks", "setpoints", "stopped")
+        print(json.dumps({k: summary[k] for k in keys if k in summary}))
+        return 3 if why.startswith("autopilot silent") else 0
     finally:
         for thing in (camera, link, autopilot):
             if thing is not None:
@@ -201,7 +210,11 @@ def register(sub: Any) -> None:
     p.add_argument("--peer", metavar="URL", help="the carrier-child link, e.g. udpout:127.0.0.1:15700")
     p.add_argument("--key", metavar="FILE", help="the pair's link key (skydock keys new)")
     p.add_argument("--camera", metavar="SPEC", help="child camera: tcp://HOST:PORT (SITL), N, /dev/videoN or a video")
-    p.add_argument("--policy", default="ppo", help="terminal policy: a .npz/.onnx file or a shipped name (ppo)")
+    p.add_argument(
+        "--policy",
+        default="ppo",
+        help="terminal controller: a .npz/.onnx policy file, a shipped policy (ppo, ppo_long, bc) or pd / teacher",
+    )
     p.add_argument("--runtime", choices=("auto", "onnx", "numpy"), default="auto", help="policy runtime")
     p.add_argument("--scenario", choices=("near", "translating"), default="near", help="mission scenario")
     p.add_argument("--route-bearing-deg", type=float, default=0.0, help="rotation of the sortie route, deg")

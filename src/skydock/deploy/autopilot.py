@@ -98,6 +98,7 @@ class Autopilot:
         self._offset_n = 0
         self.offset_W: np.ndarray | None = None  # shared minus local, once averaged
         self._last_heartbeat_sent = -math.inf
+        self.last_message_wall_s = time.monotonic()  # host time of the last message from the autopilot
 
     # ------------------------------------------------------------------ telemetry
 
@@ -119,6 +120,7 @@ class Autopilot:
         kind = msg.get_type()
         if kind == "BAD_DATA" or msg.get_srcSystem() != self.target_system:
             return
+        self.last_message_wall_s = time.monotonic()
         st = self.state
         if kind == "HEARTBEAT":
             if msg.get_srcComponent() != self.target_component:

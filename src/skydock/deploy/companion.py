@@ -55,7 +55,6 @@ from skydock.deploy.link import FLAG_DOCK_Q, FLAG_LATCH_ARMED, FLAG_LATCH_OPEN, 
 from skydock.rotations import quat_from_rotmat, quat_to_rotmat
 
 ROLES = ("carrier", "child")
-RETRY_S = 0.5  # a mode / arm request not yet reflected in the HEARTBEAT is sent again after this long
 
 
 def tilt_of(R_W_B: np.ndarray) -> np.ndarray:
@@ -209,6 +208,8 @@ class Companion:
         self._marker: tuple[np.ndarray, float] | None = None  # newest detection (e_rel_W, capture boot s)
         self._vision: MarkerWorker | None = None
         self.phase_log: list[tuple[float, str, str]] = []
+        self.terminal_log: list[list[float]] = []  # one row per policy step (terminal.csv)
+        self.stop_reason = ""
 
     # ------------------------------------------------------------------ loop
 
@@ -226,6 +227,7 @@ class Companion:
             self._hold_stream()  # setpoints stream from the first tick (PX4 needs them before offboard)
             return True
         start = time.perf_counter()
+        self.stats.ticks += 1
         self.last_tick_ms = st.time_boot_ms
         if self.t0_ms is None:
             self.t0_ms = st.time_boot_ms
@@ -233,21 +235,30 @@ class Companion:
         self.stats.step_wall_s.append(time.perf_counter() - start)
         return True
 
-    def run(self, duration_s: float | None = None, stop: Any = None) -> None:
-        """Tick until ``duration_s`` of autopilot time, ``stop.is_set()``, or the mission's end plus 2 s."""
+    def run(self, duration_s: float | None = None, stop: Any = None) -> str:
+        """Tick until ``duration_s`` of autopilot time, ``stop.is_set()``, the mission's end plus 2 s, or the
+        autopilot falls silent for ``deploy.companion.autopilot_timeout_s``; returns why it stopped."""
+        self.stop_reason = self._run(duration_s, stop)
+        return self.stop_reason
+
+    def _run(self, duration_s: float | None, stop: Any) -> str:
         end_ms: int | None = None
+        timeout = self.cfg.deploy.companion.autopilot_timeout_s
         while stop is None or not stop.is_set():
             if not self.tick():
-                time.sleep(0.0005)
+                if time.monotonic() - self.ap.last_message_wall_s > timeout:
+                    return f"autopilot silent for {timeout:g} s"
+                time.sleep(0.0002)
                 continue
             t = self.mission_time_s()
             if duration_s is not None and t >= duration_s:
-                break
+                return "duration"
             if self.sup is not None and bool(self.sup.done()[0]):
                 if end_ms is None:
                     end_ms = self.ap.state.time_boot_ms
                 elif self.ap.state.time_boot_ms - end_ms >= 2000:
-                    break
+                    return "mission ended"
+        return "stopped"
 
     def mission_time_s(self) -> float:
         return 0.0 if self.t0_ms is None else (self.ap.state.time_boot_ms - self.t0_ms) * 1e-3
@@ -413,6 +424,19 @@ class Companion:
             self.a_z_prev = a[:, 2].copy()
             self.stats.policy_steps += 1
             v = v_ref[0]
+            est = self.term.estimator
+            self.terminal_log.append(
+                [
+                    self.mission_time_s(),
+                    int(self.sup.attempts[0]) if self.sup is not None else 0,
+                    *self.term.e_hat[0],
+                    float(est.tau_v[0]),
+                    float(est.s_v[0]),
+                    int(self.term.gate.authorized[0]),
+                    *a[0],
+                    *v,
+                ]
+            )
         else:
             if (
                 mode != CHILD_POLICY
@@ -477,9 +501,9 @@ class Companion:
         self.stats.setpoints += 1
 
     def _request(self, name: str, send: Any) -> None:
-        """Send a request to the autopilot at most once per :data:`RETRY_S` until the HEARTBEAT shows it."""
+        """Send a request to the autopilot at most once per ``deploy.companion.request_retry_s``."""
         now = time.monotonic()
-        if now - self._requested.get(name, -math.inf) < RETRY_S:
+        if now - self._requested.get(name, -math.inf) < self.cfg.deploy.companion.request_retry_s:
             return
         self._requested[name] = now
         send()
@@ -489,7 +513,7 @@ class Companion:
         st = self.ap.state
         if not st.armed:
             self._request("arm", lambda: self.ap.arm(True))
-        elif st.mode != "OFFBOARD" and self.stats.setpoints >= 10:
+        elif st.mode != "OFFBOARD" and self.stats.setpoints >= self.cfg.deploy.companion.offboard_min_setpoints:
             self._request("offboard", lambda: self.ap.set_mode("OFFBOARD"))
 
     # ------------------------------------------------------------------ results
@@ -506,6 +530,7 @@ class Companion:
         if self.link is not None:
             out["link"] = self.link.counters()
         out["mode"] = self.ap.state.mode
+        out["stopped"] = self.stop_reason
         out["statustext"] = self.ap.statustext[-20:]
         return out
 
@@ -515,9 +540,18 @@ class Companion:
             self._vision.stop()
 
     def write_summary(self, path: Path) -> None:
+        """``companion.json`` at ``path`` and, for the child, ``terminal.csv`` beside it (one row per policy step:
+        time, attempt, estimate, marker age and visibility, gate, action, velocity reference)."""
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.summary(), indent=2, default=float) + "\n")
         tmp.replace(path)
+        if self.terminal_log:
+            cols = "t_s,attempt,e_hat_x_m,e_hat_y_m,e_hat_z_m,tau_v_s,s_v,gate_authorized,a_x,a_y,a_z,v_x_m_s,v_y_m_s,v_z_m_s"
+            csv_path = path.with_name("terminal.csv")
+            tmp = csv_path.with_suffix(".tmp")
+            rows = "\n".join(",".join(f"{x:.6g}" for x in r) for r in self.terminal_log)
+            tmp.write_text(cols + "\n" + rows + "\n")
+            tmp.replace(csv_path)
 
 
 __all__ = ["ROLES", "Companion", "CompanionStats", "MarkerWorker", "mission_geometry", "tilt_of"]
