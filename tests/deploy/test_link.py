@@ -112,65 +112,72 @@ def forger(key: bytes | None, sysid: int = CARRIER, link_id: int = 0, t_us: int 
     return mav
 
 
+CONFIRM = LinkConfig().confirm_states  # 3
+
+
 def establish(child: LinkEndpoint, send: Callable[[LinkState], None], clock: Clock) -> None:
-    """Two states on the track 50 ms apart (the second confirms the first): both accepted; clock at the second."""
+    """CONFIRM states on the track 50 ms apart (confirming each other): all accepted; the clock at the last."""
     n = child.counters()["accepted"]
-    send(state(clock()))
-    clock.advance(0.05)
-    send(state(clock()))
-    wait_for(lambda: child.counters()["accepted"] == n + 2, child)
+    for k in range(CONFIRM):
+        if k:
+            clock.advance(0.05)
+        send(state(clock()))
+    wait_for(lambda: child.counters()["accepted"] == n + CONFIRM, child)
 
 
 def test_right_key_accepted_both_ways_in_the_shared_frame(
     carrier: LinkEndpoint, child: LinkEndpoint, clock: Clock
 ) -> None:
-    first = state(clock(), flags=FLAG_DOCK_Q | FLAG_LATCH_ARMED, attempt=2, phase=int(Phase.TERMINAL))
-    carrier.send(first)
-    clock.advance(0.05)
-    s = state(clock(), flags=FLAG_DOCK_Q | FLAG_LATCH_ARMED, attempt=2, phase=int(Phase.TERMINAL))
-    carrier.send(s)
-    wait_for(lambda: child.counters()["accepted"] == 2, child)
+    for k in range(CONFIRM):
+        if k:
+            clock.advance(0.05)
+        s = state(clock(), flags=FLAG_DOCK_Q | FLAG_LATCH_ARMED, attempt=2, phase=int(Phase.TERMINAL))
+        carrier.send(s)
+    wait_for(lambda: child.counters()["accepted"] == CONFIRM, child)
     got = child.latest()
     assert got is not None
     assert got.t_us == s.t_us and (got.phase, got.flags, got.attempt) == (int(Phase.TERMINAL), 3, 2)
     np.testing.assert_allclose(got.p_W, s.p_W, atol=1e-5)  # float32 on the wire
     np.testing.assert_allclose(got.v_W, s.v_W, atol=1e-6)
     # the child answers (udpin replies to the address it heard from)
-    for _ in range(2):
+    for _ in range(CONFIRM):
         clock.advance(0.05)
         child.send(state(clock(), p=(9.0, -4.0, 11.5), v=(0.0, 0.0, 0.0), phase=int(Phase.VERIFY)))
-    wait_for(lambda: carrier.counters()["accepted"] == 2, carrier)
+    wait_for(lambda: carrier.counters()["accepted"] == CONFIRM, carrier)
     assert carrier.latest() is not None and carrier.latest().phase == int(Phase.VERIFY)  # type: ignore[union-attr]
     assert {k: v for k, v in child.counters().items() if k != "accepted"} == dict.fromkeys(REASONS, 0)
 
 
-def test_a_first_state_waits_for_its_streams_confirmation(
+def test_first_states_wait_for_their_streams_confirmation(
     child: LinkEndpoint, attacker: Callable[[bytes], None], clock: Clock
 ) -> None:
+    assert CONFIRM == 3
     genuine, faulty = forger(KEY), forger(KEY, link_id=9)  # a second signed stream of the peer (a faulty sender)
     seen: list[LinkState] = []
     child.on_accept = seen.append
-    attacker(encode_state(genuine, state(clock())))
-    wait_for(lambda: child.messages == 2, child)
-    assert child.latest() is None and child.counters()["accepted"] == 0  # alone it is not yet believed
-    clock.advance(0.02)  # another stream's state on the track does not confirm it
-    attacker(encode_state(faulty, state(clock(), p=tuple(P0 + V0 * 0.02 + [3.0, 0.0, 0.0]))))
-    wait_for(lambda: child.messages == 4, child)
-    assert child.latest() is None
-    clock.advance(0.03)
-    attacker(encode_state(genuine, state(clock())))  # the genuine stream's next state agrees: both accepted
-    wait_for(lambda: child.counters()["accepted"] == 2, child)
-    assert [s.t_us for s in seen] == [T0_US, clock()]
-    assert child.counters()["stale"] == 1  # the faulty candidate, older than the state now accepted
-    # a contradicted candidate: the stream's next state disagrees with it
+    times = []
+    for k in range(CONFIRM - 1):
+        times.append(clock())
+        attacker(encode_state(genuine, state(clock())))
+        clock.advance(0.02)  # another stream's states, even on the track, do not confirm the genuine stream's
+        attacker(encode_state(faulty, state(clock(), p=tuple(P0 + V0 * (clock() - T0_US) * 1e-6 + [k, 0.0, 0.0]))))
+        clock.advance(0.03)
+    wait_for(lambda: child.messages == 4 * (CONFIRM - 1), child)
+    assert child.latest() is None and child.counters()["accepted"] == 0  # alone they are not yet believed
+    times.append(clock())
+    attacker(encode_state(genuine, state(clock())))  # the genuine stream's third agreeing state: all accepted
+    wait_for(lambda: child.counters()["accepted"] == CONFIRM, child)
+    assert [s.t_us for s in seen] == times
+    assert child.counters()["stale"] == CONFIRM - 1  # the faulty candidates, older than the states now accepted
+    # a contradicted chain: the stream's next state disagrees with the two before it
     clock.advance(5.0)
     for mav in (genuine, faulty):
         mav.signing.timestamp = signing_timestamp(clock())
-    attacker(encode_state(faulty, state(clock(), p=(0.0, 0.0, 0.0))))
-    clock.advance(0.05)
-    attacker(encode_state(faulty, state(clock(), p=(40.0, 0.0, 0.0), v=(0.0, 0.0, 0.0))))
-    wait_for(lambda: child.counters()["implausible"] == 1, child)
-    assert child.latest() is not None and child.latest().t_us == seen[-1].t_us  # type: ignore[union-attr]
+    for p in ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (40.0, 0.0, 0.0)):
+        attacker(encode_state(faulty, state(clock(), p=p, v=(0.0, 0.0, 0.0))))
+        clock.advance(0.05)
+    wait_for(lambda: child.counters()["implausible"] == 2, child)
+    assert child.latest() is not None and child.latest().t_us == times[-1]  # type: ignore[union-attr]
 
 
 def test_wire_format_odometry_ned_and_debug_vect_signed(clock: Clock) -> None:
@@ -206,10 +213,10 @@ def test_attitude_round_trip_and_a_non_unit_quaternion_rejected(
 ) -> None:
     mav = forger(KEY)
     q = np.asarray(quat_from_yaw(np.array([0.7])))[0]  # body FLU -> world ENU, yawed 0.7 rad from east
-    for _ in range(2):
+    for _ in range(CONFIRM):
         attacker(encode_state(mav, LinkState(clock(), np.zeros(3), np.zeros(3), int(Phase.TERMINAL), q_W_B=q)))
         clock.advance(0.05)
-    wait_for(lambda: child.counters()["accepted"] == 2, child)
+    wait_for(lambda: child.counters()["accepted"] == CONFIRM, child)
     got = child.latest()
     assert got is not None and got.q_W_B is not None
     assert abs(float(np.dot(got.q_W_B, q))) == pytest.approx(1.0, abs=1e-6)
@@ -232,7 +239,7 @@ def test_attitude_round_trip_and_a_non_unit_quaternion_rejected(
     )
     dbg = mavlink2.MAVLink_debug_vect_message(b"SKD_STATE", clock() + 50_000, float(Phase.TERMINAL), 0.0, 0.0)
     attacker(odo.pack(mav) + dbg.pack(mav))
-    wait_for(lambda: total(child) == 3, child)
+    wait_for(lambda: total(child) == CONFIRM + 1, child)
     assert child.counters()["implausible"] == 1 and child.latest() is got
 
 
@@ -268,7 +275,7 @@ def test_replay_byte_identical_rejected(child: LinkEndpoint, attacker: Callable[
     clock.advance(0.05)
     first = encode_state(genuine, state(clock()))
     attacker(first)
-    wait_for(lambda: child.counters()["accepted"] == 3, child)
+    wait_for(lambda: child.counters()["accepted"] == CONFIRM + 1, child)
     clock.advance(0.05)
     attacker(first)  # the same bytes again, well within max_age_s
     wait_for(lambda: child.counters()["replayed"] == 2, child)
@@ -276,7 +283,7 @@ def test_replay_byte_identical_rejected(child: LinkEndpoint, attacker: Callable[
     genuine.signing.timestamp = signing_timestamp(clock())
     attacker(encode_state(genuine, state(clock())))
     attacker(first)
-    wait_for(lambda: child.counters()["replayed"] == 4 and child.counters()["accepted"] == 4, child)
+    wait_for(lambda: child.counters()["replayed"] == 4 and child.counters()["accepted"] == CONFIRM + 2, child)
     assert child.latest() is not None and child.latest().t_us == clock()  # type: ignore[union-attr]
 
 
@@ -296,12 +303,11 @@ def test_stale_and_future_states_rejected(child: LinkEndpoint, attacker: Callabl
         attacker(encode_state(mav, state(clock() + dt_us)))
     wait_for(lambda: total(child) == 2, child)
     assert child.counters()["stale"] == 2 and child.latest() is None
-    # within the age, accepted (the second confirms the first); then one not newer than it is stale too
-    attacker(encode_state(mav, state(clock() - 2000)))
-    attacker(encode_state(mav, state(clock() - 1000)))
-    attacker(encode_state(mav, state(clock() - 1500)))
-    wait_for(lambda: total(child) == 5, child)
-    assert child.counters()["accepted"] == 2 and child.counters()["stale"] == 3
+    # within the age, accepted (confirming each other); then one not newer than the latest is stale too
+    for dt_us in (-3000, -2000, -1000, -1500):
+        attacker(encode_state(mav, state(clock() + dt_us)))
+    wait_for(lambda: total(child) == 6, child)
+    assert child.counters()["accepted"] == 3 and child.counters()["stale"] == 3
     assert child.latest() is not None and child.latest().t_us == clock() - 1000  # type: ignore[union-attr]
 
 
@@ -323,12 +329,12 @@ def test_implausible_rejected_and_never_the_reference(
     ]
     for s in bad:
         attacker(encode_state(mav, s))
-    wait_for(lambda: total(child) == 7, child)
+    wait_for(lambda: total(child) == CONFIRM + 5, child)
     assert child.counters()["implausible"] == 5
     assert child.latest() is ref
     # the reference is still the last accepted state: one on its extrapolated path is accepted
     attacker(encode_state(mav, state(t + 100_000, tuple(on_track[10] + [0.3, 0.0, 0.0]))))
-    wait_for(lambda: child.counters()["accepted"] == 3, child)
+    wait_for(lambda: child.counters()["accepted"] == CONFIRM + 1, child)
 
 
 def test_after_a_gap_the_link_reacquires_a_moved_vehicle(
@@ -339,10 +345,11 @@ def test_after_a_gap_the_link_reacquires_a_moved_vehicle(
     clock.advance(2.0)  # an outage: 2 s later the vehicle is 3 m off the extrapolated track, now hovering
     mav.signing.timestamp = signing_timestamp(clock())
     p = P0 + V0 * (clock() - T0_US) * 1e-6 + [3.0, 0.0, 0.0]
-    attacker(encode_state(mav, state(clock(), tuple(p), (0.0, 0.0, 0.0))))
-    clock.advance(0.05)
-    attacker(encode_state(mav, state(clock(), tuple(p), (0.0, 0.0, 0.0))))
-    wait_for(lambda: child.counters()["accepted"] == 4, child)
+    for k in range(CONFIRM):
+        if k:
+            clock.advance(0.05)
+        attacker(encode_state(mav, state(clock(), tuple(p), (0.0, 0.0, 0.0))))
+    wait_for(lambda: child.counters()["accepted"] == 2 * CONFIRM, child)
     assert child.latest() is not None and child.latest().t_us == clock()  # type: ignore[union-attr]
 
 

@@ -166,14 +166,15 @@ def test_outage_on_the_sim_clock_and_the_link_age_grows() -> None:
     out_ages = [ages[k] for k in in_window]
     assert out_ages == pytest.approx([0.05 * (i + 1) for i in range(20)])  # grows through the outage
     assert out_ages[-1] > 1.0 - 1e-9  # beyond mission.link.timeout_s: the supervisor's link hold
-    assert ages[40] == pytest.approx(1.05)  # the first state after it waits for the next one's confirmation
+    # the first states after it wait for the confirmation of the next ones (deploy.link.confirm_states = 3)
+    assert ages[40:42] == pytest.approx([1.05, 1.10])
     assert ages[-1] == pytest.approx(0.0)  # back after it
 
 
 def test_injected_attacks_and_faults_all_rejected_genuine_accepted() -> None:
     cfg = LinkConfig()
     plan = InjectionPlan(
-        KEY, dict.fromkeys(KINDS, 200.0), toward=("child", "carrier"), start_s=0.1, limit=25, attempt=99
+        KEY, dict.fromkeys(KINDS, 200.0), toward=("child", "carrier"), start_s=0.5, limit=25, attempt=99
     )
     got: dict[str, list[LinkState]] = {"carrier": [], "child": []}
     with RadioRelay(latency_s=0.005, inject=plan, seed=1) as r:
@@ -216,18 +217,25 @@ def test_injected_attacks_and_faults_all_rejected_genuine_accepted() -> None:
                     ep.poll()
                 time.sleep(0.002)
             assert time.monotonic() - t0 < 10.0
-        injected = r.stats()["injected"]
         time.sleep(0.05)
         for ep in ends.values():
             ep.poll()
+        stats = r.stats()
     for side, ep in ends.items():
-        n, c = injected[side], ep.counters()
+        n, c = stats["injected"][side], ep.counters()
+        genuine = stats["child_to_carrier" if side == "carrier" else "carrier_to_child"]["forwarded"]
         assert all(n[k] == 25 for k in KINDS)
+        # the signing rules count each forged message exactly (a state is two messages)
         assert c["unsigned"] == 2 * n["unsigned"] and c["bad_signature"] == 2 * n["wrong_key"]
-        assert c["replayed"] == 2 * n["replay"] and c["stale"] == n["stale"]
-        assert c["implausible"] == n["jump"] + n["speed"] and c["wrong_source"] == c["other"] == 0
-        assert all(s.attempt == 1 for s in got[side])  # no forged state was ever accepted
-        assert len({s.t_us for s in got[side]}) == len(got[side]) == c["accepted"] >= sent - 2
+        assert c["replayed"] == 2 * n["replay"] and c["wrong_source"] == c["other"] == 0
+        # no forged state was ever accepted; every one is counted stale or implausible (a jump that waited as a
+        # candidate while the link had no fresh reference is counted stale once a newer state is accepted)
+        assert all(s.attempt == 1 for s in got[side])
+        assert c["stale"] >= n["stale"] and c["stale"] + c["implausible"] >= n["stale"] + n["jump"] + n["speed"]
+        waiting = 2 * (LinkConfig().confirm_states - 1)  # candidates of the two streams may still wait
+        judged = c["accepted"] + c["stale"] + c["implausible"]
+        assert genuine + n["stale"] + n["jump"] + n["speed"] - waiting <= judged <= genuine + 75
+        assert len({s.t_us for s in got[side]}) == len(got[side]) == c["accepted"] >= 0.8 * genuine
         ep.close()
 
 

@@ -42,12 +42,13 @@ position or velocity, an attitude that is not a unit quaternion, a phase that is
 ``max_speed_m_s``); then the jump rule against a reference: with a *fresh* reference (the latest
 accepted state at most ``max_age_s`` older), the position must lie within ``max_jump_m +
 max_accel_m_s2 dt**2 / 2`` of the reference extrapolated to ``t_us`` (else ``implausible``).
-Without one (the first state, or after an outage or a burst of rejections) a state is judged
-against the previous state *of its own signing stream* (link id, system, component): it waits as
-a candidate and is accepted, with the candidate, when the stream's next state agrees with it by
-the same rule; a candidate that the next state contradicts is counted ``implausible``. So the
-link recovers from an outage or a genuine RTK jump one period later, while a faulty sender's
-jumps are accepted neither against a fresh reference nor alone. A rejected state is never
+Without one (the first state, or after an outage or a burst of rejections) states are judged
+against the states *of their own signing stream* (link id, system, component): they wait as
+candidates until ``confirm_states`` of them in a row each agree with the one before by the same
+rule; then they are accepted together. Candidates that the stream's next state contradicts are
+counted ``implausible``. So the link recovers from an outage or a genuine RTK jump two periods
+later, while a faulty sender's jumps are accepted neither against a fresh reference nor alone.
+A rejected state is never
 :meth:`LinkEndpoint.latest` and never a reference.
 
 Flags (bit field, bits 4-23 reserved and sent 0, ignored by receivers): see ``FLAG_*``.
@@ -338,7 +339,7 @@ class LinkEndpoint:
         self._latest: LinkState | None = None
         self._latest_rx_us: int | None = None
         self._pending: dict[tuple[tuple[int, int, int], str], Any] = {}  # (stream, "odo" | "dbg") -> half
-        self._candidates: dict[tuple[int, int, int], LinkState] = {}  # stream -> state awaiting confirmation
+        self._chains: dict[tuple[int, int, int], list[LinkState]] = {}  # stream -> states awaiting confirmation
         self.sent = 0
         self.messages = 0  # MAVLink messages parsed (good or bad)
 
@@ -458,25 +459,34 @@ class LinkEndpoint:
                 return
             self._accept(s, now_us)
             return
-        # no fresh reference (the first state, or after a gap): the stream's next state must confirm it
-        cand = self._candidates.pop(stream, None)
-        if cand is not None and self._agrees(cand, s):
-            if abs(now_us - cand.t_us) <= self.cfg.max_age_s * 1e6 and (prev is None or cand.t_us > prev.t_us):
-                self._accept(cand, now_us)
+        # no fresh reference (the first state, or after a gap): confirm_states states of one stream in a row,
+        # each agreeing with the one before, are believed together
+        chain = self._chains.pop(stream, [])
+        if chain and not self._agrees(chain[-1], s):
+            self._counts["implausible"] += len(chain)  # contradicted by the stream's next state
+            chain = []
+        chain.append(s)
+        if len(chain) < self.cfg.confirm_states:
+            self._chains[stream] = chain
+            return
+        for c in chain:
+            latest = self._latest
+            if abs(now_us - c.t_us) <= self.cfg.max_age_s * 1e6 and (latest is None or c.t_us > latest.t_us):
+                self._accept(c, now_us)
             else:
                 self._counts["stale"] += 1
-            self._accept(s, now_us)
-            return
-        if cand is not None:
-            self._counts["implausible"] += 1  # the next state of its own stream disagreed with it
-        self._candidates[stream] = s
 
     def _accept(self, s: LinkState, now_us: int) -> None:
         self._counts["accepted"] += 1
         self._latest, self._latest_rx_us = s, now_us
-        for key in [k for k, c in self._candidates.items() if c.t_us <= s.t_us]:
-            del self._candidates[key]  # superseded: not newer than the latest accepted
-            self._counts["stale"] += 1
+        for key in list(self._chains):  # candidates not newer than the latest accepted are superseded
+            chain = self._chains[key]
+            keep = [c for c in chain if c.t_us > s.t_us]
+            self._counts["stale"] += len(chain) - len(keep)
+            if keep:
+                self._chains[key] = keep
+            else:
+                del self._chains[key]
         if self.on_accept is not None:
             self.on_accept(s)
 

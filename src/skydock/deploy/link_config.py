@@ -39,9 +39,18 @@ class LinkConfig:
         lo=0.01,
         hi=100.0,
         doc="A state further than this (plus max_accel_m_s2 dt^2 / 2) from the previous accepted one extrapolated "
-        "to its time is rejected as implausible (a spoofed or corrupted position). Without an accepted state in the "
-        "last max_age_s (start, outage) a state is accepted only when the next state of its signing stream agrees "
-        "with it by this rule. skydock's choice: well above RTK noise and one 20 Hz period of motion.",
+        "to its time is rejected as implausible (a spoofed or corrupted position). skydock's choice: well above RTK "
+        "noise and one 20 Hz period of motion.",
+    )
+    confirm_states: int = param(
+        3,
+        unit="-",
+        lo=2,
+        hi=20,
+        doc="Without an accepted state in the last max_age_s (start, outage, a backlog gone stale) this many states "
+        "of one signing stream in a row, each within the jump rule of the one before, are needed before the link "
+        "believes them. skydock's choice: two periods of delay at 20 Hz; a faulty sender's random jumps "
+        "almost never line up three times.",
     )
     max_accel_m_s2: float = param(
         6.0,

@@ -51,6 +51,7 @@ KINDS: tuple[str, ...] = ("unsigned", "wrong_key", "replay", "stale", "jump", "s
 _DIRECTIONS = {"carrier": "carrier_to_child", "child": "child_to_carrier"}  # keyed by the side that sent
 _MAX_DATAGRAM = 65535
 _CAPTURED = 64  # genuine datagrams kept per side for replays
+_CATCH_UP_S = 0.05  # overdue injections sent at once after a stall (s of schedule)
 
 
 @dataclass(frozen=True)
@@ -166,9 +167,7 @@ class _Injector:
         for kind, rate in p.rates_hz.items():
             if rate <= 0 or (p.limit is not None and self.counts[kind] >= p.limit):
                 continue
-            nxt = self.next_s.setdefault(kind, t_s)
-            if t_s - nxt > 1.0:  # the clock jumped: no burst to catch up
-                nxt = t_s
+            nxt = max(self.next_s.setdefault(kind, t_s), t_s - _CATCH_UP_S)  # a stalled relay: a short burst only
             while nxt <= t_s and (p.limit is None or self.counts[kind] + out.count(kind) < p.limit):
                 out.append(kind)
                 nxt += 1.0 / rate
