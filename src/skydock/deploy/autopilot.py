@@ -59,6 +59,7 @@ class AutopilotState:
     p_local_W: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # ENU about the EKF origin
     v_W: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     R_W_B: np.ndarray = field(default_factory=lambda: np.eye(3))
+    q_W_B: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))  # wxyz, FLU -> ENU
     attitude_ok: bool = False
     p_shared_global_W: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # from GLOBAL_POSITION_INT
     global_time_boot_ms: int = -1
@@ -132,7 +133,8 @@ class Autopilot:
             if msg.time_unix_usec > 0:
                 st.utc_offset_us = float(msg.time_unix_usec) - 1000.0 * float(msg.time_boot_ms)
         elif kind == "ATTITUDE_QUATERNION":
-            st.R_W_B = quat_ned_frd_to_R_enu_flu(np.array([msg.q1, msg.q2, msg.q3, msg.q4]))
+            st.q_W_B = quat_flu_enu_to_frd_ned(np.array([msg.q1, msg.q2, msg.q3, msg.q4]))  # the swap is an involution
+            st.R_W_B = np.asarray(quat_to_rotmat(st.q_W_B))
             st.attitude_ok = True
         elif kind == "LOCAL_POSITION_NED":
             st.p_local_W = px4.ned_to_enu(np.array([msg.x, msg.y, msg.z]))
@@ -285,6 +287,14 @@ class Autopilot:
     def named_int(self, name: str, value: int, time_boot_ms: int) -> None:
         """NAMED_VALUE_INT to the autopilot (it logs it; the SITL records ``SKD_PHASE`` as the phase)."""
         self.conn.mav.named_value_int_send(max(0, int(time_boot_ms)), name.encode()[:10], int(value))
+
+    def fileno(self) -> int | None:
+        """The connection's file descriptor, to wait on with ``select`` (None where pymavlink has none)."""
+        port = getattr(self.conn, "port", None)
+        if port is not None and hasattr(port, "fileno"):
+            return int(port.fileno())
+        fd = getattr(self.conn, "fd", None)
+        return int(fd) if isinstance(fd, int) else None
 
     def close(self) -> None:
         with contextlib.suppress(OSError):  # closing a dead socket

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import select
 import threading
 import time
 from dataclasses import dataclass, field
@@ -52,9 +53,17 @@ from skydock.config import SkydockConfig
 from skydock.deploy.autopilot import Autopilot
 from skydock.deploy.geometry import body_from_deck_centre, deck_centre_from_body, gear_from_body
 from skydock.deploy.link import FLAG_DOCK_Q, FLAG_LATCH_ARMED, FLAG_LATCH_OPEN, LinkEndpoint, LinkState
-from skydock.rotations import quat_from_rotmat, quat_to_rotmat
+from skydock.rotations import quat_to_rotmat
 
 ROLES = ("carrier", "child")
+
+
+def _link_fileno(link: LinkEndpoint | None) -> int | None:
+    """The link socket's descriptor (to wait on with the autopilot's), None without a link."""
+    if link is None:
+        return None
+    port = getattr(getattr(link, "_conn", None), "port", None)
+    return int(port.fileno()) if port is not None and hasattr(port, "fileno") else None
 
 
 def tilt_of(R_W_B: np.ndarray) -> np.ndarray:
@@ -244,11 +253,15 @@ class Companion:
     def _run(self, duration_s: float | None, stop: Any) -> str:
         end_ms: int | None = None
         timeout = self.cfg.deploy.companion.autopilot_timeout_s
+        fds = [fd for fd in (self.ap.fileno(), _link_fileno(self.link)) if fd is not None]
         while stop is None or not stop.is_set():
             if not self.tick():
                 if time.monotonic() - self.ap.last_message_wall_s > timeout:
                     return f"autopilot silent for {timeout:g} s"
-                time.sleep(0.0002)
+                if fds:  # sleep until a datagram arrives (a lockstep SITL waits for this node's answer)
+                    select.select(fds, [], [], 0.05)
+                else:
+                    time.sleep(0.001)
                 continue
             t = self.mission_time_s()
             if duration_s is not None and t >= duration_s:
@@ -351,7 +364,7 @@ class Companion:
                     phase=own_phase,
                     flags=flags,
                     attempt=int(sup.attempts[0]),
-                    q_W_B=quat_from_rotmat(R_own),
+                    q_W_B=st.q_W_B.copy(),
                 )
             )
         self.ap.named_int("SKD_PHASE", own_phase, st.time_boot_ms)
