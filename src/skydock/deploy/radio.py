@@ -6,10 +6,10 @@
 learns a side's companion address from the first datagram on that side's port (later datagrams
 from another address are counted as ``foreign`` and dropped) and forwards each datagram to the
 other side: lost with probability ``loss`` (one seeded generator per direction), during an outage
-window dropped, otherwise delivered ``latency_s`` after it arrived, in order. Times are read on
-``clock_s`` (default ``time.monotonic``) and counted from its value at :meth:`RadioRelay.start`,
-so a SITL in lockstep can drive the relay with simulated time: an outage ``(10.0, 12.5)`` drops
-everything sent from 10 s to 12.5 s after the start.
+window dropped, otherwise delivered ``latency_s`` after it arrived, in order. Times are seconds on
+``clock_s``; a SITL in lockstep passes its simulated time, so an outage ``(10.0, 12.5)`` drops
+everything sent from 10 s to 12.5 s of simulated time. Without ``clock_s`` the relay's clock is
+``time.monotonic`` counted from :meth:`RadioRelay.start`.
 
 :class:`InjectionPlan` makes the relay an attacker, or a faulty sender, next to a side: it sends
 datagrams straight to that side's companion (from its own socket), at a rate per kind:
@@ -59,7 +59,7 @@ class InjectionPlan:
     """What the relay injects towards each side in ``toward``: ``rates_hz[kind]`` datagrams/s (kinds: :data:`KINDS`).
 
     ``key``: the pair's true key (the faulty-sender kinds ``stale``, ``jump``, ``speed`` sign with it);
-    ``start_s``: seconds after the relay's start (its ``clock_s``) before the first injection; ``limit``:
+    ``start_s``: the relay's time (``clock_s``) of the first injection; ``limit``:
     at most this many of each kind per side (None: no limit); ``attempt``: forged states carry attempt number
     ``attempt + KINDS.index(kind)`` (None: the genuine one; a marker tells an accepted forgery's kind); ``link_id``: the
     signing link id of the spoofed (unsigned / wrong-key) stream; ``faulty_link_id``: the faulty sender's;
@@ -160,7 +160,7 @@ class _Injector:
         return encode_state(self._mav(kind), LinkState(t_us, pos, vel, b.phase, b.flags, attempt, b.q_W_B))
 
     def due(self, t_s: float) -> list[str]:
-        """The kinds due at ``t_s`` (s since the relay's start), one entry per datagram to send."""
+        """The kinds due at ``t_s`` (the relay's time, s), one entry per datagram to send."""
         p, out = self.plan, list[str]()
         if t_s < p.start_s:
             return out
@@ -179,7 +179,7 @@ class RadioRelay:
     """Two UDP ports joined by a lossy, delayed radio with outages, and optional injection (module docstring).
 
     ``loss``: probability [0, 1] a datagram is lost; ``latency_s``: fixed one-way delay (s); ``outages``:
-    ``(start_s, end_s)`` windows, seconds after :meth:`start` on ``clock_s``, in which every datagram is
+    ``(start_s, end_s)`` windows on ``clock_s`` (s; default clock: since :meth:`start`) in which every datagram is
     dropped; ``seed``: the loss draws and the injector's choices.
     """
 
@@ -203,7 +203,7 @@ class RadioRelay:
         if any(not b > a for a, b in self.outages):
             raise ValueError(f"outages {self.outages}: each window is (start_s, end_s) with end_s > start_s")
         self.loss, self.latency_s = float(loss), float(latency_s)
-        self.clock_s = clock_s or time.monotonic
+        self._clock = clock_s
         self.plan = inject
         seeds = np.random.SeedSequence(seed).spawn(2 + len(SIDES))
         self._loss_rng = {side: np.random.default_rng(s) for side, s in zip(SIDES, seeds)}
@@ -240,21 +240,23 @@ class RadioRelay:
         """The UDP port the child's companion sends to."""
         return int(self._socks["child"].getsockname()[1])
 
-    def elapsed_s(self) -> float:
-        """Seconds on ``clock_s`` since :meth:`start` (0 before)."""
-        return 0.0 if self._t0 is None else float(self.clock_s()) - self._t0
+    def clock_s(self) -> float:
+        """The relay's time (s): ``clock_s()``, or by default ``time.monotonic`` since :meth:`start` (0 before)."""
+        if self._clock is not None:
+            return float(self._clock())
+        return 0.0 if self._t0 is None else time.monotonic() - self._t0
 
     def in_outage(self, t_s: float) -> bool:
-        """Whether ``t_s`` (s since the start) is inside an outage window."""
+        """Whether ``t_s`` (the relay's time, s) is inside an outage window."""
         return any(a <= t_s < b for a, b in self.outages)
 
     # ------------------------------------------------------------------ the thread
 
     def start(self) -> RadioRelay:
-        """Start forwarding (a daemon thread); the outage and injection times count from now."""
+        """Start forwarding (a daemon thread); the default clock counts from now."""
         if self._thread is not None:
             raise RuntimeError("RadioRelay already started")
-        self._t0 = float(self.clock_s())
+        self._t0 = time.monotonic()
         self._thread = threading.Thread(target=self._run, name="skydock-radio-relay", daemon=True)
         self._thread.start()
         return self
@@ -282,12 +284,12 @@ class RadioRelay:
                 ready, _, _ = select.select(socks, [], [], 0.001 if busy else 0.01)
             except (OSError, ValueError):  # closed under us by stop()
                 return
-            t = self.elapsed_s()
+            t = self.clock_s()
             for s in ready:
                 self._drain(side_of[s], s, t)
-            self._deliver(self.elapsed_s())
+            self._deliver(self.clock_s())
             for side, inj in self._injectors.items():
-                for kind in inj.due(self.elapsed_s()):
+                for kind in inj.due(self.clock_s()):
                     self._inject(side, inj, kind)
 
     def _drain(self, side: str, s: socket.socket, t: float) -> None:
