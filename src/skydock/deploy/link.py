@@ -17,8 +17,8 @@ radio drops both or neither):
   only a 32-bit ``time_boot_ms``), so the receiver pairs it with the ``ODOMETRY`` of *exactly* the
   same state, and three fields without bit packing (integers below 2**24 are exact in float32).
 
-Pairing: a state is complete when both messages with the same ``time_usec`` have arrived from
-the peer's system; a half whose partner does not come (a newer half replaces it) is counted as
+Pairing: a state is complete when both messages with the same ``time_usec`` have arrived on
+one signing stream of the peer's system; a half whose partner does not come (a newer half replaces it) is counted as
 ``other`` and never used.
 
 Signing (pymavlink's MAVLink 2 signing, ``setup_signing``): every outgoing message is signed with
@@ -48,8 +48,7 @@ candidates until ``confirm_states`` of them in a row each agree with the one bef
 rule; then they are accepted together. Candidates that the stream's next state contradicts are
 counted ``implausible``. So the link recovers from an outage or a genuine RTK jump two periods
 later, while a faulty sender's jumps are accepted neither against a fresh reference nor alone.
-A rejected state is never
-:meth:`LinkEndpoint.latest` and never a reference.
+A rejected state is never :meth:`LinkEndpoint.latest` and never a reference.
 
 Flags (bit field, bits 4-23 reserved and sent 0, ignored by receivers): see ``FLAG_*``.
 """
