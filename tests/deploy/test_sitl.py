@@ -443,6 +443,25 @@ def test_lockstep_timeout_keeps_the_world_going(cfg: SkydockConfig) -> None:
         r.close()
 
 
+def test_lockstep_gives_up_on_a_silent_companion(cfg: SkydockConfig) -> None:
+    c2 = with_overrides(
+        cfg,
+        {"deploy.sitl.lockstep_timeout_s": 0.05, "deploy.sitl.companion_timeout_s": 0.3,
+         "deploy.sitl.realtime_factor": 10.0},
+    )  # fmt: skip
+    r = Rig(c2, lockstep=True, duration_s=2.0)
+    try:
+        r.start()
+        r.clients[1].conn.mav.heartbeat_send(MAV.MAV_TYPE_ONBOARD_CONTROLLER, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        r.bridge.poll(0.5)
+        r.bridge.run()  # the companion goes silent: ~0.3 s of lockstep timeouts, then the clock (10x) again
+        assert r.bridge.steps == 40
+        assert 3 <= r.bridge.stats.lockstep_timeouts <= 7
+        assert not r.bridge.endpoints[1].companion and r.bridge.endpoints[1].heartbeat_seen
+    finally:
+        r.close()
+
+
 def test_realtime_pacing(cfg: SkydockConfig) -> None:
     r = Rig(with_overrides(cfg, {"deploy.sitl.realtime_factor": 2.0}), duration_s=1.0)
     try:

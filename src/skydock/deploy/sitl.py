@@ -17,7 +17,8 @@ with LOCAL_POSITION_NED). Pacing: a real-time clock (``deploy.sitl.realtime_fact
 ``lockstep`` the step waits until every vehicle that has a companion (a HEARTBEAT arrived on its
 port) has answered the step's telemetry with a SET_POSITION_TARGET_LOCAL_NED of ``time_boot_ms``
 at least the step's, at most ``deploy.sitl.lockstep_timeout_s`` of wall time (before any
-companion is seen the clock paces the steps).
+companion is seen, and once every companion has been silent for ``deploy.sitl.companion_timeout_s``,
+the clock paces the steps).
 
 At the end (the duration, a stop request or SIGINT/SIGTERM in the command, or both vehicles
 landed and disarmed after flying) :meth:`SitlBridge.write_outputs` writes the mission trace,
@@ -152,9 +153,16 @@ class Endpoint:
         self.sent = 0
         self.send_errors = 0
         self.received: Counter[str] = Counter()
-        self.companion = False  # a HEARTBEAT arrived on this port
+        self.heartbeat_seen = False  # a HEARTBEAT arrived on this port
+        self.last_rx_wall = -math.inf  # host monotonic time of the newest message
+        self.companion_timeout_s = math.inf
         self.answered_ms = -1  # newest time_boot_ms of a SET_POSITION_TARGET_LOCAL_NED addressed to us
         self.intervals: dict[str, int] = {}
+
+    @property
+    def companion(self) -> bool:
+        """A companion is present: it sent a HEARTBEAT and has not been silent for ``companion_timeout_s``."""
+        return self.heartbeat_seen and time.monotonic() - self.last_rx_wall <= self.companion_timeout_s
 
     def write(self, buf: bytes) -> None:
         """pymavlink's ``file.write``: one datagram per message to the current remote address."""
@@ -175,6 +183,7 @@ class Endpoint:
             except OSError:  # ICMP port unreachable left by an earlier send
                 continue
             self.remote = (str(addr[0]), int(addr[1]))
+            self.last_rx_wall = time.monotonic()
             msgs = self.parser.parse_buffer(data) or []
             out.extend(m for m in msgs if m.get_type() != "BAD_DATA")
 
@@ -257,6 +266,7 @@ class SitlBridge:
         self._started = False
         for ep in self.endpoints:
             ep.intervals = {k: self._interval(hz) for k, hz in DEFAULT_RATES_HZ.items()}
+            ep.companion_timeout_s = float(self.scfg.companion_timeout_s)
         self.rng_camera = np.random.default_rng([self.seed, self.trial, 0x5C])
         try:
             if camera_port is not None:
@@ -362,7 +372,7 @@ class SitlBridge:
         veh = self.vehicles[ep.spec.instance]
         t = self.t_s
         if kind == "HEARTBEAT":
-            ep.companion = True
+            ep.heartbeat_seen = True
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if not self._for_us(ep, msg.target_system, msg.target_component):
                 return
@@ -699,7 +709,7 @@ class SitlBridge:
                 "sysid": v.spec.sysid,
                 "udp_bound": f"{HOST}:{ep.bind_port}",
                 "udp_remote": f"{ep.remote[0]}:{ep.remote[1]}",
-                "companion_seen": ep.companion,
+                "companion_seen": ep.heartbeat_seen,
                 "final_mode": v.mode,
                 "armed": v.armed,
                 "landed": v.landed,

@@ -97,6 +97,15 @@ class SitlConfig:
         doc="Lockstep (skydock's choice): wall time the bridge waits for every companion's setpoint answering a "
         "step before it steps anyway, so a killed companion cannot freeze the world.",
     )
+    companion_timeout_s: float = param(
+        5.0,
+        unit="s",
+        lo=0.1,
+        hi=600.0,
+        doc="Lockstep (skydock's choice): a vehicle's companion counts as present (its answers awaited) from its "
+        "first HEARTBEAT until nothing has arrived from it for this long (wall time); with no companion present "
+        "the real-time clock paces the steps again.",
+    )
     realtime_factor: float = param(
         1.0,
         unit="1",
