@@ -28,6 +28,7 @@ class SplitWorld(KinematicWorld):
         self.sup_C = MissionSupervisor(*args, start_deck_W=start, role="child")
         self.sup = self.sup_C  # done() and the log read the child's view
         self.sent: list[tuple[int, bool, int, bool]] = []  # per step: carrier phase, q_M, child phase, q_C
+        self.q_dock_M: list[bool] = []  # the carrier's own q_dock per step
 
     def step(self) -> None:
         s, t = self.script, self.t
@@ -65,6 +66,7 @@ class SplitWorld(KinematicWorld):
         self.sent.append(
             (int(self.sup_M.phase_M[0]), bool(cmd_M.q_carrier[0]), int(self.sup_C.phase_C[0]), bool(cmd_C.q_child[0]))
         )
+        self.q_dock_M.append(bool(cmd_M.q_dock[0]))
         mode = int(cmd_C.child_mode[0])
         self.log.append((t, int(self.sup_M.phase_M[0]), int(self.sup_C.phase_C[0]), mode))
         new_M = cmd_M.p_ref_M.copy()
@@ -102,6 +104,12 @@ def test_two_role_supervisors_fly_the_mission_of_the_one_supervisor(scenario: st
     assert two.child_path()[-1] == Phase.LANDED and two.carrier_path()[-1] == Phase.LANDED
     # the link delays a follower's transition by its latency, no more
     assert abs(two.t - one.t) <= 0.5
+    # the carrier, whose descent moves the stack, starts it only on its own q_dock held for the dwell
+    k = next(i for i, (_, pm, _, _) in enumerate(two.log) if pm == Phase.DESCENT)
+    held = 0
+    while held < k and two.q_dock_M[k - 1 - held]:
+        held += 1
+    assert held * DT >= two.cfg.mission.docking.dwell_s - 1e-9
     # each supervisor logged only its own vehicle's decisions; the other's phase came as "link"
     assert all(tr.vehicle == "carrier" or tr.reason == "link" for tr in two.sup_M.transitions)
     assert all(tr.vehicle == "child" or tr.reason == "link" for tr in two.sup_C.transitions)

@@ -209,6 +209,8 @@ class MissionSupervisor:
             self.release_deck_W[release] = pM_hat[release]
             self.t_release[release] = t
             self._go(release, "child", Phase.RELEASE, "release commanded: arm and spool up", t)
+        accepted = (PC == Phase.VERIFY) & (PM == Phase.DESCENT)
+        self._go(accepted, "child", Phase.DESCENT, "the carrier accepted the recovery: disarm", t)
         self._go((PC == Phase.DESCENT) & (PM == Phase.LANDED), "child", Phase.LANDED, "stack landed", t)
 
     def _follow_child(self, t: float) -> None:
@@ -218,8 +220,6 @@ class MissionSupervisor:
         self._go(clear, "carrier", Phase.SORTIE, "child clear: carrier path", t)
         self._go((PM == Phase.TERMINAL) & (PC == Phase.VERIFY), "carrier", Phase.VERIFY, "child reports touchdown", t)
         self._go((PM == Phase.VERIFY) & (PC == Phase.ABORT_CLIMB), "carrier", Phase.TERMINAL, "child aborted: hold", t)
-        accepted = (PM == Phase.VERIFY) & (PC == Phase.DESCENT)
-        self._go(accepted, "carrier", Phase.DESCENT, "the child accepted the recovery: coupled descent", t)
         self._go(PC == Phase.SAFE_HOLD, "carrier", Phase.SAFE_HOLD, "child in safe hold: mission failed", t)
 
     # ------------------------------------------------------------------ helpers
@@ -448,7 +448,9 @@ class MissionSupervisor:
         verifying = (PM == Phase.VERIFY) & (PC == Phase.VERIFY)
         self.q_dock, verified = self.verifier.update(self.q_child, self.q_carrier, verifying)
         verified &= verifying
-        if self.role == "carrier":  # the child decides; the carrier follows its phase (_follow_child)
+        if self.role == "child":
+            # one vehicle accepts the recovery: the carrier, whose descent moves the stack, on its own q_M and
+            # the child's q_C held for the dwell; the child disarms when it sees the carrier's descent
             verified[:] = False
         if verified.any():
             msg = f"q_dock = q_C and q_M held {c.docking.dwell_s:g} s: recovery accepted"

@@ -219,6 +219,8 @@ class Companion:
         self.phase_log: list[tuple[float, str, str]] = []
         self.terminal_log: list[list[float]] = []  # one row per policy step (terminal.csv)
         self.stop_reason = ""
+        self._reported: dict[str, tuple[bool, int]] = {}
+        self._setpoint: Any = None  # this step's setpoint, sent at the end of the step
 
     # ------------------------------------------------------------------ loop
 
@@ -368,6 +370,26 @@ class Companion:
                 )
             )
         self.ap.named_int("SKD_PHASE", own_phase, st.time_boot_ms)
+        link_up = bool(age <= self.cfg.mission.link.timeout_s)
+        if carrier:  # the carrier's q_dock (its q_M and the child's q_C) is what starts the coupled descent
+            self._report({"SKD_QM": q, "SKD_QDOCK": bool(cmd.q_dock[0]), "SKD_LINK": link_up})
+        else:
+            gate = bool(self.term.gate.authorized[0]) and in_terminal and self.term_active
+            self._report({"SKD_QC": q, "SKD_GATE": gate, "SKD_LINK": link_up})
+        # the setpoint last: a lockstep SITL advances on it, so the step's reports above reach it first
+        if self._setpoint is not None:
+            self._setpoint()
+            self._setpoint = None
+            self._note_setpoint()
+
+    def _report(self, flags: dict[str, bool]) -> None:
+        """Flags for the autopilot's log (NAMED_VALUE_INT 0/1): sent when they change and once a second."""
+        t_ms = self.ap.state.time_boot_ms
+        for name, value in flags.items():
+            last = self._reported.get(name)
+            if last is None or last[0] != value or t_ms - last[1] >= 1000:
+                self.ap.named_int(name, int(value), t_ms)
+                self._reported[name] = (value, t_ms)
 
     # ------------------------------------------------------------------ child
 
@@ -476,8 +498,8 @@ class Companion:
         assert self.sup is not None
         phase = int(self.sup.phase_M[0])
         p_body = body_from_deck_centre(cmd.p_ref_M[0], R_own, self.cfg)
-        self.ap.position_setpoint(self.ap.to_local(p_body), cmd.v_ff_M[0], self.ap.state.time_boot_ms)
-        self._note_setpoint()
+        p_local, v_ff, t_ms = self.ap.to_local(p_body), cmd.v_ff_M[0].copy(), self.ap.state.time_boot_ms
+        self._setpoint = lambda: self.ap.position_setpoint(p_local, v_ff, t_ms)
         if phase == Phase.LANDED:
             if self.ap.state.armed:
                 self._request("disarm", lambda: self.ap.arm(False))
@@ -498,8 +520,8 @@ class Companion:
     # ------------------------------------------------------------------ PX4 requests
 
     def _send_velocity(self, v_W: np.ndarray) -> None:
-        self.ap.velocity_setpoint(np.asarray(v_W, dtype=np.float64), self.ap.state.time_boot_ms)
-        self._note_setpoint()
+        v, t_ms = np.asarray(v_W, dtype=np.float64).copy(), self.ap.state.time_boot_ms
+        self._setpoint = lambda: self.ap.velocity_setpoint(v, t_ms)
 
     def _hold_stream(self) -> None:
         """Before the vehicle's state is known: a setpoint that asks for nothing (zero velocity)."""
