@@ -34,6 +34,7 @@ from skydock.config_base import (
     section,
     validate_section,
 )
+from skydock.controllers.mpc_config import MPCConfig
 from skydock.deploy.config import DeployConfig
 from skydock.errors import ConfigError
 from skydock.evaluation.failure_classes import FailureClassConfig
@@ -846,6 +847,7 @@ class AutonomyConfig:
     blend: BlendConfig = section(BlendConfig)
     teacher: TeacherConfig = section(TeacherConfig)
     pd: PDConfig = section(PDConfig)
+    mpc: MPCConfig = section(MPCConfig)
 
 
 # --------------------------------------------------------------------------- simulators

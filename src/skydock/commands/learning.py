@@ -1,4 +1,4 @@
-"""``skydock train``, ``skydock tune-pd`` and ``skydock reproduce`` (the main job)."""
+"""``skydock train``, ``skydock tune-pd``, ``skydock tune-mpc`` and ``skydock reproduce`` (the main job)."""
 
 from __future__ import annotations
 
@@ -60,6 +60,25 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune_mpc(args: argparse.Namespace) -> int:
+    from skydock.learning.tune_mpc import tune_mpc
+
+    cfg = load_config(args.config, args.overrides)
+    if args.seed is not None:
+        cfg = with_overrides(cfg, {"tuning.seed": args.seed})
+    if args.world is not None:
+        cfg = with_overrides(cfg, {"tuning.world": args.world})
+    out = prepare_run_dir(args.out, args.force, marker="mpc_tuning.json")
+    write_text_atomic(out / "config.toml", to_toml(cfg))
+    r = tune_mpc(cfg, out, progress=not args.quiet)
+    print(
+        f"tuned MPC: success {r['tuning_success_rate']:.4f} on {r['episodes_per_trial']} tuning episodes "
+        f"(trial {r['best_trial']} of {r['trials']}, {int(r['tuning_solver_failures'])} solver failures); "
+        f"parameters: {out / 'mpc_params.toml'}"
+    )
+    return 0
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from skydock.reproduce import reproduce
 
@@ -109,6 +128,19 @@ def register(sub: Any) -> None:
     p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_tune)
+
+    p = sub.add_parser(
+        "tune-mpc", help="tune the MPC baseline's weights and corridor (Optuna) on the PD tuning's episodes"
+    )
+    add_config_arguments(p)
+    p.add_argument(
+        "--world", choices=("rigid", "terminal"), default=None, help="tuning world (default tuning.world, rigid)"
+    )
+    p.add_argument("--seed", type=config_int("tuning.seed"), default=None, help="tuning seed (overrides tuning.seed)")
+    p.add_argument("--out", required=True, type=output_dir, help="run folder")
+    p.add_argument("--force", action="store_true", help="overwrite an existing run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_tune_mpc)
 
     p = sub.add_parser(
         "reproduce", help="the main job: train, tune the PD baseline, evaluate held-out, write the report"

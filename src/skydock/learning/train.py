@@ -91,13 +91,14 @@ TRAINING_SECTIONS = (
 )
 
 
-# Keys inside those sections that do not define the training problem: execution only, the PD baseline's
-# gains (not used by training), and the training budget and checkpointing (recorded apart as ppo_updates),
-# so PPO at the paper's and at a longer budget share the digest when they solve the same problem.
+# Keys inside those sections that do not define the training problem: execution only, the PD and MPC
+# baselines' parameters (not used by training), and the training budget and checkpointing (recorded apart
+# as ppo_updates), so PPO at the paper's and at a longer budget share the digest when they solve the same problem.
 DIGEST_EXCLUDED_PREFIXES = (
     "rigid_world.threads",
     "terminal.prefetch_min_envs",
     "autonomy.pd.",
+    "autonomy.mpc.",
     "training.ppo.updates",
     "training.checkpoint_episodes",
     "training.checkpoint_every",
