@@ -24,6 +24,40 @@ from skydock.commands.argtypes import config_int, config_int_from, float_in, int
 from skydock.errors import SkydockError
 
 
+def _injection(args: argparse.Namespace, clock: Any) -> Any:
+    """The relay's InjectionPlan from --radio-inject (None without); forged states carry the simulated UTC."""
+    if args.radio_inject is None:
+        return None
+    from skydock.deploy.radio import KINDS, InjectionPlan
+
+    kinds = [k.strip() for k in args.radio_inject.split(",") if k.strip()]
+    unknown = sorted(set(kinds) - set(KINDS))
+    if not kinds or unknown:
+        raise SkydockError(f"--radio-inject {args.radio_inject!r}: kinds are {', '.join(KINDS)}")
+    if args.radio_port is None:
+        raise SkydockError("--radio-inject needs --radio-port (the relay injects)")
+    if args.radio_key is not None:
+        from skydock.deploy.keys import load_key
+
+        key = load_key(args.radio_key)
+    elif set(kinds) & {"stale", "jump", "speed"}:
+        raise SkydockError("--radio-inject stale/jump/speed sign with the pair's key: give --radio-key FILE")
+    else:
+        key = bytes(range(32))  # unused: the spoofed kinds sign with a key of their own or not at all
+    return InjectionPlan(key=key, rates_hz=dict.fromkeys(kinds, float(args.radio_inject_rate)), clock_us=clock)
+
+
+class _SimUtc:
+    """UTC µs of the simulation, set once the bridge exists (the forged states must look current)."""
+
+    def __init__(self) -> None:
+        self.bridge: Any = None
+
+    def __call__(self) -> int:
+        b = self.bridge
+        return 0 if b is None else int(b.world.utc_start_us + round(b.world.t_s * 1e6))
+
+
 def _sitl(args: argparse.Namespace) -> int:
     from skydock.config import load_config
     from skydock.deploy.sitl import SitlBridge, prepare_out_dir
@@ -32,6 +66,8 @@ def _sitl(args: argparse.Namespace) -> int:
     cfg.mission.scenario(args.scenario)
     out = prepare_out_dir(args.out, args.force)
     duration = float(args.duration) if args.duration is not None else float(cfg.mission.time_limit_s)
+    sim_utc = _SimUtc()
+    inject = _injection(args, sim_utc)
     bridge = SitlBridge(
         cfg,
         args.scenario,
@@ -42,7 +78,9 @@ def _sitl(args: argparse.Namespace) -> int:
         duration_s=duration,
         camera_port=args.camera_port,
         radio_port=args.radio_port,
+        radio_inject=inject,
     )
+    sim_utc.bridge = bridge
     previous: dict[int, Any] = {}
 
     def stop(signum: int, _frame: Any) -> None:
@@ -134,5 +172,22 @@ def register(sub: Any) -> None:
         metavar="P",
         help="relay the carrier-child radio: carrier side udp P, child side P+1 (loss, latency, outages: "
         "deploy.sitl.radio_*)",
+    )
+    p.add_argument(
+        "--radio-inject",
+        metavar="KINDS",
+        default=None,
+        help="the relay also sends bad carrier states to the child: comma list of unsigned, wrong_key, replay, "
+        "stale, jump, speed (needs --radio-port and, for stale/jump/speed, --radio-key)",
+    )
+    p.add_argument(
+        "--radio-inject-rate",
+        type=float_in(0.0, 1000.0),
+        default=20.0,
+        metavar="HZ",
+        help="datagrams per second of each injected kind (default 20)",
+    )
+    p.add_argument(
+        "--radio-key", metavar="FILE", default=None, help="the pair's link key (the faulty-sender kinds sign with it)"
     )
     p.set_defaults(func=_sitl)

@@ -220,6 +220,7 @@ class SitlBridge:
         duration_s: float | None = None,
         camera_port: int | None = None,
         radio_port: int | None = None,
+        radio_inject: Any = None,
     ) -> None:
         cfg.mission.scenario(scenario)
         if not 1 <= base_port <= 65535 - SITL_PORT_OFFSET - 1:
@@ -238,6 +239,9 @@ class SitlBridge:
         self.camera_frames = 0
         self.camera_rendered = 0
         self.camera_port, self.radio_port = camera_port, radio_port
+        # attacker / faulty-sender packets the relay injects (skydock.deploy.radio.InjectionPlan); its forged
+        # states carry the simulated UTC the companions' link checks them against
+        self.radio_inject = radio_inject
         try:
             self.endpoints = [Endpoint(CARRIER, self.base_port), Endpoint(CHILD, self.base_port)]
             self.world = SitlWorld(cfg, scenario, seed=seed, trial=trial)
@@ -310,6 +314,7 @@ class SitlBridge:
                 outages=self.outages,
                 clock_s=lambda: self.world.t_s,
                 seed=int(self.seed) * 1_000_003 + int(self.trial),
+                inject=self.radio_inject,
             )
         except OSError as exc:
             raise SitlError(
