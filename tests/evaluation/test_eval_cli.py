@@ -93,7 +93,7 @@ def test_evaluate_writes_the_run_folder(tmp_path: Path, capsys: pytest.CaptureFi
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
-        (["--controllers", "pd,mpc"], "unknown controller 'mpc'"),
+        (["--controllers", "pd,lqr"], "unknown controller 'lqr'"),
         (["--controllers", ","], "--controllers: the list is empty"),
         (["--episodes", "0", "--controllers", "pd"], "--episodes"),
         (["--set", "episode.time_limit_s=-1", "--controllers", "pd"], "episode.time_limit_s"),
