@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import threading
 import time
@@ -13,6 +14,7 @@ from typing import Any
 from skydock.errors import SkydockError
 
 CONNECT_TIMEOUT_S = 10.0
+UTC_WAIT_S = 3.0  # SYSTEM_TIME comes at 1 Hz; without it within this time the link runs on the host's clock
 
 
 def _autopilot_url(text: str) -> str:
@@ -83,6 +85,9 @@ def _open(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
         instance = args.instance
     m = cfg.mission
     autopilot = Autopilot(args.autopilot, instance, (m.origin_lat_deg, m.origin_lon_deg, m.origin_alt_m))
+    # the link's clock (signing timestamps, staleness) is the autopilot's UTC: wait for its SYSTEM_TIME first
+    if autopilot.wait_heartbeat(args.connect_timeout):
+        autopilot.wait_utc(UTC_WAIT_S)
     link = None
     if args.peer is not None and key is not None:
         from skydock.deploy.link import LinkEndpoint
@@ -107,7 +112,7 @@ def _check(args: argparse.Namespace, autopilot: Any, link: Any, camera: Any, pol
     from skydock.deploy.px4 import MAV
 
     lines: list[tuple[bool, str, str]] = []
-    hb = autopilot.wait_heartbeat(args.connect_timeout)
+    hb = math.isfinite(autopilot.state.heartbeat_wall_s)  # _open waited for it
     lines.append((hb, "autopilot link", f"HEARTBEAT from system {autopilot.target_system}" if hb else "no HEARTBEAT"))
     deadline = time.monotonic() + (2.0 if hb else 0.0)
     while hb and time.monotonic() < deadline:
@@ -152,7 +157,7 @@ def _companion(args: argparse.Namespace) -> int:
     try:
         if args.check:
             return _check(args, autopilot, link, camera, policy)
-        if not autopilot.wait_heartbeat(args.connect_timeout):
+        if not math.isfinite(autopilot.state.heartbeat_wall_s):
             raise SkydockError(f"--autopilot {args.autopilot}: no HEARTBEAT within {args.connect_timeout:g} s")
         node = Companion(
             args.role,

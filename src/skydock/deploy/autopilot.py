@@ -207,6 +207,17 @@ class Autopilot:
             time.sleep(0.02)
         return False
 
+    def wait_utc(self, timeout_s: float) -> bool:
+        """Poll until SYSTEM_TIME has given the autopilot's UTC (True) or ``timeout_s`` passes (False)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            self.poll()
+            if math.isfinite(self.state.utc_offset_us):
+                return True
+            time.sleep(0.01)
+        return math.isfinite(self.state.utc_offset_us)
+
     # ------------------------------------------------------------------ commands
 
     def heartbeat(self, min_interval_s: float = 1.0) -> None:

@@ -221,6 +221,10 @@ class Companion:
         self.stop_reason = ""
         self._reported: dict[str, tuple[bool, int]] = {}
         self._setpoint: Any = None  # this step's setpoint, sent at the end of the step
+        # every state this node sent and every peer state it used (t_us -> p, v): link_states.json, so that a
+        # test can prove that no state the peer did not send (a forged one) was ever used
+        self.sent_states: dict[int, list[float]] = {}
+        self.used_states: dict[int, list[float]] = {}
 
     # ------------------------------------------------------------------ loop
 
@@ -315,6 +319,7 @@ class Companion:
         age = self.link.age_s(now_us) if (self.link is not None and peer is not None) else math.inf
         if peer is not None:
             sup.set_peer(np.array([peer.phase]), np.array([bool(peer.flags & FLAG_DOCK_Q)]), t)
+            self.used_states.setdefault(int(peer.t_us), [*map(float, peer.p_W), *map(float, peer.v_W)])
         own6 = np.concatenate([p_own, v_own])[None, :]
         peer6 = np.concatenate([peer.p_W, peer.v_W])[None, :] if peer is not None else np.zeros((1, 6))
         age_arr = np.array([age if math.isfinite(age) else 1e9])
@@ -358,6 +363,7 @@ class Companion:
             flags = (FLAG_DOCK_Q if q else 0) | (FLAG_LATCH_OPEN if cmd.latch_open[0] else 0)
             flags |= FLAG_LATCH_ARMED if cmd.capture_enabled[0] else 0
         if self.link is not None and now_us > 0:
+            self.sent_states[int(now_us)] = [*map(float, p_own), *map(float, v_own)]
             self.link.send(
                 LinkState(
                     t_us=now_us,
@@ -575,11 +581,17 @@ class Companion:
             self._vision.stop()
 
     def write_summary(self, path: Path) -> None:
-        """``companion.json`` at ``path`` and, for the child, ``terminal.csv`` beside it (one row per policy step:
-        time, attempt, estimate, marker age and visibility, gate, action, velocity reference)."""
+        """``companion.json`` at ``path``; beside it ``link_states.json`` (the states sent and the peer states used)
+        and, for the child, ``terminal.csv`` (one row per policy step: time, attempt, estimate, marker age and
+        visibility, gate, action, velocity reference)."""
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.summary(), indent=2, default=float) + "\n")
         tmp.replace(path)
+        states = {"sent": {str(k): v for k, v in self.sent_states.items()}}
+        states["used"] = {str(k): v for k, v in self.used_states.items()}
+        tmp = path.with_name("link_states.json.tmp")
+        tmp.write_text(json.dumps(states) + "\n")
+        tmp.replace(path.with_name("link_states.json"))
         if self.terminal_log:
             cols = "t_s,attempt,e_hat_x_m,e_hat_y_m,e_hat_z_m,tau_v_s,s_v,gate_authorized,a_x,a_y,a_z,v_x_m_s,v_y_m_s,v_z_m_s"
             csv_path = path.with_name("terminal.csv")

@@ -130,6 +130,24 @@ def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGTERM, wait_s: floa
     return proc.returncode
 
 
+def forged_states_used(out_dir: str | Path) -> dict[str, int]:
+    """How many peer states each companion used that the other never sent (a forged state that got through):
+    ``{"child": n, "carrier": n, "child_used": n, "carrier_used": n}`` from the ``link_states.json`` files."""
+    out = Path(out_dir)
+    sent = {r: _read_json(out / r / "link_states.json").get("sent", {}) for r in ("carrier", "child")}
+    used = {r: _read_json(out / r / "link_states.json").get("used", {}) for r in ("carrier", "child")}
+    counts: dict[str, int] = {}
+    for role, peer in (("child", "carrier"), ("carrier", "child")):
+        bad = 0
+        for t, state in used[role].items():
+            genuine = sent[peer].get(t)
+            if genuine is None or not np.allclose(genuine, state, rtol=0.0, atol=1e-3):
+                bad += 1
+        counts[role] = bad
+        counts[f"{role}_used"] = len(used[role])
+    return counts
+
+
 def run_mission(
     out_dir: str | Path,
     scenario: str = "near",
