@@ -64,7 +64,7 @@ def _open(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
         from skydock.deploy.camera_stream import open_camera, parse_camera_spec
 
         spec = parse_camera_spec(args.camera)  # a malformed spec fails before any socket opens
-        camera = open_camera(spec)
+        camera = open_camera(spec, connect_timeout_s=args.connect_timeout)
     policy = None
     if args.role == "child":
         from skydock.controllers.onnx_policy import load_runtime_policy

@@ -99,7 +99,7 @@ def _sitl(args: argparse.Namespace) -> int:
             + (
                 f", radio udp {bridge.radio.carrier_port}/{bridge.radio.child_port}" if bridge.radio is not None else ""
             ),
-            flush=True,
+            flush=True,  # the start line says the sockets are bound (scripts wait for it)
         )
         bridge.run()
         summary = bridge.write_outputs(out)

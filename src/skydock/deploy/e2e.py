@@ -29,6 +29,19 @@ from typing import Any
 import numpy as np
 
 KEY_NAME = "link.key"
+SITL_START_S = 120.0  # the bridge builds the MuJoCo model and the renderer before it prints its first line
+
+
+def _wait_ready(log: Path, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
+    """Until the SITL has printed its start line (its sockets are bound), it has exited, or ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if b"skydock sitl:" in log.read_bytes():
+                return
+        except OSError:
+            pass
+        time.sleep(0.1)
 
 
 def free_port_block(size: int, lo: int = 20000, hi: int = 60000, rng: np.random.Generator | None = None) -> int:
@@ -197,6 +210,7 @@ def run_mission(
         if radio:
             sitl_cmd += ["--radio-port", str(ports.radio)]
         procs["sitl"] = subprocess.Popen(sitl_cmd, stdout=logs["sitl"], stderr=subprocess.STDOUT, env=env)
+        _wait_ready(out / "sitl.log", procs["sitl"], SITL_START_S)
         common = ["--scenario", scenario, "--connect-timeout", "30", *sets]
         for role, instance in (("carrier", 0), ("child", 1)):
             cmd = [*py, "companion", "--role", role, "--autopilot", f"udpin:127.0.0.1:{ports.base + instance}"]
