@@ -171,6 +171,7 @@ def run_mission(
     lockstep: bool = True,
     ports: MissionPorts | None = None,
     camera: bool = True,
+    camera_url: str | None = None,
     radio: bool = True,
     timeout_s: float = 900.0,
     kill_companion: tuple[str, float] | None = None,
@@ -181,7 +182,8 @@ def run_mission(
     """One mission over loopback in ``out_dir`` (created; ``sitl/``, ``carrier/``, ``child/`` and the logs).
 
     ``overrides``: ``--set KEY=VALUE`` strings given to all three processes (one config for the world
-    and both nodes); ``kill_companion``: (role, wall s after the start) at which that node is killed
+    and both nodes); ``camera_url``: where the child reads its camera (default the SITL's stream);
+    ``kill_companion``: (role, wall s after the start) at which that node is killed
     (SIGKILL);
     ``timeout_s``: wall limit for the whole mission.
     """
@@ -220,7 +222,7 @@ def run_mission(
             if role == "child":
                 cmd += ["--policy", policy, *child_args]
                 if camera:
-                    cmd += ["--camera", f"tcp://127.0.0.1:{ports.camera}"]
+                    cmd += ["--camera", camera_url or f"tcp://127.0.0.1:{ports.camera}"]
             procs[role] = subprocess.Popen(cmd, stdout=logs[role], stderr=subprocess.STDOUT, env=env)
         killed = False
         while time.monotonic() - start < timeout_s:
