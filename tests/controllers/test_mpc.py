@@ -269,3 +269,24 @@ def test_controllers_list_accepts_mpc() -> None:
 
     assert controller_list("MPC, pd") == "mpc,pd"
     assert parse_controller_names("mpc") == ["mpc"]
+
+
+@pytest.mark.slow
+def test_evaluate_runs_the_mpc_in_the_rigid_world(tmp_path: Path) -> None:
+    from skydock.cli import main
+
+    out = tmp_path / "ev"
+    argv = ["evaluate", "--world", "rigid", "--controllers", "mpc", "--episodes", "2", "--traces", "1"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["world"] == "rigid" and m["controllers"]["mpc"]["unsafe_contacts"] == 0
+
+
+@pytest.mark.slow
+def test_mission_runs_the_mpc(tmp_path: Path) -> None:
+    from skydock.cli import main
+
+    out = tmp_path / "mission"
+    argv = ["mission", "--scenario", "near", "--trials", "1", "--controller", "mpc"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["controller"] == "mpc"
