@@ -54,8 +54,9 @@ def test_a_short_mission_flies_end_to_end_over_udp_and_its_ulogs_analyse(tmp_pat
     logs = tmp_path / "m" / "sitl" / "logs"
     out = tmp_path / "analysis"
     assert main(["logs", "analyze", str(logs / "carrier.ulg"), str(logs / "child.ulg"), "--out", str(out)]) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["mission_success"] is True
+    analysis = json.loads((out / "metrics.json").read_text())
+    assert analysis["status"] == "ok" and analysis["metrics"]["mission_success"] is True
+    assert [e["kind"] for e in analysis["events"]] == ["takeoff", "release", "docking", "landing"]
 
 
 @pytest.mark.slow
