@@ -15,6 +15,7 @@ and the resolved config into ``--out``.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 from pathlib import Path
 from typing import Any
@@ -96,9 +97,10 @@ def _sitl(args: argparse.Namespace) -> int:
             f"{'lockstep' if args.lockstep else 'real time'}; carrier sysid 1 udp {c.bind_port} -> {c.remote[1]}, "
             f"child sysid 2 udp {k.bind_port} -> {k.remote[1]}"
             + (f", camera tcp {bridge.camera.port}" if bridge.camera is not None else "")
-            + (
-                f", radio udp {bridge.radio.carrier_port}/{bridge.radio.child_port}" if bridge.radio is not None else ""
-            ),
+            + (f", radio udp {bridge.radio.carrier_port}/{bridge.radio.child_port}" if bridge.radio is not None else "")
+            # the trial's route (the mission plan the companions fly: companion --route-bearing-deg/--route-scale)
+            + f"; route bearing {math.degrees(float(bridge.world.route_bearing_rad[0])):.9g} deg"
+            f" scale {float(bridge.world.route_scale[0]):.9g}",
             flush=True,  # the start line says the sockets are bound (scripts wait for it)
         )
         bridge.run()

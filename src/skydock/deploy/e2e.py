@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -32,16 +33,20 @@ KEY_NAME = "link.key"
 SITL_START_S = 120.0  # the bridge builds the MuJoCo model and the renderer before it prints its first line
 
 
-def _wait_ready(log: Path, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
-    """Until the SITL has printed its start line (its sockets are bound), it has exited, or ``timeout_s``."""
+def _wait_ready(log: Path, proc: subprocess.Popen[bytes], timeout_s: float) -> tuple[float, float]:
+    """Wait until the SITL has printed its start line (its sockets are bound), it has exited, or ``timeout_s``;
+    returns the trial's route (bearing deg, scale) from that line ((0, 1) without one)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and proc.poll() is None:
         try:
-            if b"skydock sitl:" in log.read_bytes():
-                return
+            text = log.read_text(errors="replace")
         except OSError:
-            pass
+            text = ""
+        if "skydock sitl:" in text:
+            m = re.search(r"route bearing (\S+) deg scale (\S+)", text)
+            return (float(m.group(1)), float(m.group(2))) if m else (0.0, 1.0)
         time.sleep(0.1)
+    return 0.0, 1.0
 
 
 def free_port_block(size: int, lo: int = 20000, hi: int = 60000, rng: np.random.Generator | None = None) -> int:
@@ -212,8 +217,10 @@ def run_mission(
         if radio:
             sitl_cmd += ["--radio-port", str(ports.radio)]
         procs["sitl"] = subprocess.Popen(sitl_cmd, stdout=logs["sitl"], stderr=subprocess.STDOUT, env=env)
-        _wait_ready(out / "sitl.log", procs["sitl"], SITL_START_S)
+        bearing_deg, scale = _wait_ready(out / "sitl.log", procs["sitl"], SITL_START_S)
+        # the companions fly the trial's route, as the simulated missions do
         common = ["--scenario", scenario, "--connect-timeout", "30", *sets]
+        common += ["--route-bearing-deg", repr(bearing_deg), "--route-scale", repr(scale)]
         for role, instance in (("carrier", 0), ("child", 1)):
             cmd = [*py, "companion", "--role", role, "--autopilot", f"udpin:127.0.0.1:{ports.base + instance}"]
             cmd += ["--out", str(out / role), "--force", *common]
