@@ -22,6 +22,7 @@ import json
 import math
 import os
 import shutil
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -55,6 +56,8 @@ def main() -> None:
     overrides = (*VISION, *args.overrides)
     load0 = os.getloadavg()
     start = time.monotonic()
+    lock = threading.Lock()
+    (out / "missions.jsonl").unlink(missing_ok=True)
 
     def one(job: tuple[str, int]) -> dict[str, Any]:
         scenario, trial = job
@@ -62,6 +65,8 @@ def main() -> None:
         r = run_mission(folder, scenario, trial, policy=args.policy, overrides=overrides, lockstep=not args.realtime)
         row = r.row()
         row["forged_states_used"] = forged_states_used(folder)
+        with lock, (out / "missions.jsonl").open("a") as f:  # each mission as it ends: a stopped run keeps them
+            f.write(json.dumps(row, default=str) + "\n")
         if r.success and not args.keep:
             shutil.rmtree(folder, ignore_errors=True)
         return row
