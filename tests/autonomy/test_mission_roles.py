@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from tests.autonomy.test_mission_supervisor import DT, GEO, KinematicWorld, Script
 
-from skydock.autonomy.mission import CHILD_IDLE, CHILD_POLICY, MissionInputs, MissionSupervisor, Phase
+from skydock.autonomy.mission import MissionInputs, MissionSupervisor, Phase
 
 
 class SplitWorld(KinematicWorld):
@@ -31,36 +31,12 @@ class SplitWorld(KinematicWorld):
         self.q_dock_M: list[bool] = []  # the carrier's own q_dock per step
 
     def step(self) -> None:
-        s, t = self.script, self.t
-        if s.link_down(t):
-            self.rx_age += DT
-        else:
-            self.last_rx = np.concatenate([self.p_M, self.v_M], axis=1)
-            self.rx_age = 0.0
-        if len(self.sent) >= self.delay_steps and not s.link_down(t):
+        t = self.t
+        if len(self.sent) >= self.delay_steps and not self.script.link_down(t):
             pm, qm, pc, qc = self.sent[-self.delay_steps]
             self.sup_M.set_peer(np.array([pc]), np.array([qc]), t)
             self.sup_C.set_peer(np.array([pm]), np.array([qm]), t)
-        gap = float(self.p_C[0, 2] - self.p_M[0, 2])
-        over = np.hypot(*(self.p_C[0, :2] - self.p_M[0, :2])) < 0.45
-        rng = gap + GEO.seated_range_child_m if over else self.p_C[0, 2] + GEO.seated_range_child_m
-        inp = MissionInputs(
-            t_s=t,
-            p_M=self.p_M.copy(),
-            v_M=self.v_M.copy(),
-            p_C=self.p_C.copy(),
-            v_C=self.v_C.copy(),
-            rx_M=self.last_rx.copy(),
-            rx_M_age_s=np.array([self.rx_age]),
-            rx_C=np.concatenate([self.p_C, self.v_C], axis=1),
-            rx_C_age_s=np.zeros(1),
-            range_C_m=np.array([rng]),
-            range_C_ok=np.array([True]),
-            range_M_m=np.array([gap + GEO.seated_range_carrier_m if over else np.nan]),
-            range_M_ok=np.array([bool(over and s.carrier_range_ok(t))]),
-            e_hat_m=self.p_M - self.p_C,
-            gate_open=np.array([True]),
-        )
+        inp = self.inputs()
         cmd_M = self.sup_M.step(inp)
         cmd_C = self.sup_C.step(inp)
         self.sent.append(
@@ -69,25 +45,7 @@ class SplitWorld(KinematicWorld):
         self.q_dock_M.append(bool(cmd_M.q_dock[0]))
         mode = int(cmd_C.child_mode[0])
         self.log.append((t, int(self.sup_M.phase_M[0]), int(self.sup_C.phase_C[0]), mode))
-        new_M = cmd_M.p_ref_M.copy()
-        self.v_M = (new_M - self.p_M) / DT
-        self.p_M = new_M
-        latched = not cmd_C.latch_open[0] and self.sup_C.phase_C[0] in (Phase.GROUND, Phase.TAKEOFF, Phase.RELEASE)
-        seated = gap <= 1e-9 and over
-        if mode == CHILD_IDLE or (latched and seated):
-            self.p_C, self.v_C = self.p_M.copy(), self.v_M.copy()
-        else:
-            if mode == CHILD_POLICY:
-                v = self.v_M + 1.0 * (self.p_M - self.p_C)
-                v[0, 2] = self.v_M[0, 2] - s.terminal_descent_m_s
-            else:
-                v = cmd_C.v_ref_C.copy()
-            self.p_C = self.p_C + v * DT
-            self.v_C = v
-            if over and self.p_C[0, 2] < self.p_M[0, 2]:
-                self.p_C[0, 2] = self.p_M[0, 2]
-                self.v_C[0, 2] = self.v_M[0, 2]
-        self.t = t + DT
+        self.move(cmd_M.p_ref_M, mode, cmd_C.v_ref_C, bool(cmd_C.latch_open[0]), int(self.sup_C.phase_C[0]))
 
     def carrier_done(self) -> bool:
         return bool(self.sup_M.done()[0])

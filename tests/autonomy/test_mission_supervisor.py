@@ -72,7 +72,8 @@ class KinematicWorld:
         self.rx_age = 0.0
         self.log: list[tuple[float, int, int, int]] = []  # t, carrier phase, child phase, child mode
 
-    def step(self) -> None:
+    def inputs(self) -> MissionInputs:
+        """This step's measurements (the link's newest sample, the range readings from the geometry)."""
         s, t = self.script, self.t
         if s.link_down(t):
             self.rx_age += DT
@@ -82,7 +83,7 @@ class KinematicWorld:
         gap = float(self.p_C[0, 2] - self.p_M[0, 2])
         over = np.hypot(*(self.p_C[0, :2] - self.p_M[0, :2])) < 0.45
         rng = gap + GEO.seated_range_child_m if over else self.p_C[0, 2] + GEO.seated_range_child_m
-        inp = MissionInputs(
+        return MissionInputs(
             t_s=t,
             p_M=self.p_M.copy(),
             v_M=self.v_M.copy(),
@@ -99,13 +100,16 @@ class KinematicWorld:
             e_hat_m=self.p_M - self.p_C,
             gate_open=np.array([True]),
         )
-        cmd = self.sup.step(inp)
-        mode = int(cmd.child_mode[0])
-        self.log.append((t, int(self.sup.phase_M[0]), int(self.sup.phase_C[0]), mode))
-        new_M = cmd.p_ref_M.copy()
+
+    def move(self, p_ref_M: np.ndarray, mode: int, v_ref_C: np.ndarray, latch_open: bool, phase_C: int) -> None:
+        """Advance the stand-in world one step under the commands (carrier exact, child integrated)."""
+        s = self.script
+        gap = float(self.p_C[0, 2] - self.p_M[0, 2])
+        over = np.hypot(*(self.p_C[0, :2] - self.p_M[0, :2])) < 0.45
+        new_M = p_ref_M.copy()
         self.v_M = (new_M - self.p_M) / DT
         self.p_M = new_M
-        latched = not cmd.latch_open[0] and self.sup.phase_C[0] in (Phase.GROUND, Phase.TAKEOFF, Phase.RELEASE)
+        latched = not latch_open and phase_C in (Phase.GROUND, Phase.TAKEOFF, Phase.RELEASE)
         seated = gap <= 1e-9 and over
         if mode == CHILD_IDLE or (latched and seated):
             self.p_C, self.v_C = self.p_M.copy(), self.v_M.copy()
@@ -114,13 +118,19 @@ class KinematicWorld:
                 v = self.v_M + 1.0 * (self.p_M - self.p_C)
                 v[0, 2] = self.v_M[0, 2] - s.terminal_descent_m_s
             else:
-                v = cmd.v_ref_C.copy()
+                v = v_ref_C.copy()
             self.p_C = self.p_C + v * DT
             self.v_C = v
             if over and self.p_C[0, 2] < self.p_M[0, 2]:  # the deck stops the child
                 self.p_C[0, 2] = self.p_M[0, 2]
                 self.v_C[0, 2] = self.v_M[0, 2]
-        self.t = t + DT
+        self.t += DT
+
+    def step(self) -> None:
+        cmd = self.sup.step(self.inputs())
+        mode = int(cmd.child_mode[0])
+        self.log.append((self.t, int(self.sup.phase_M[0]), int(self.sup.phase_C[0]), mode))
+        self.move(cmd.p_ref_M, mode, cmd.v_ref_C, bool(cmd.latch_open[0]), int(self.sup.phase_C[0]))
 
     def run(self, until: Callable[[], bool], max_s: float = 400.0) -> None:
         while self.t < max_s and not until():

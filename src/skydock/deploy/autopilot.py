@@ -253,41 +253,23 @@ class Autopilot:
 
     def velocity_setpoint(self, v_W: np.ndarray, time_boot_ms: int) -> None:
         """Offboard velocity setpoint (world ENU, m/s) in the local NED frame; yaw held."""
-        v = px4.enu_to_ned(v_W)
-        self.conn.mav.set_position_target_local_ned_send(
-            max(0, int(time_boot_ms)),
-            self.target_system,
-            self.target_component,
-            MAV.MAV_FRAME_LOCAL_NED,
-            VELOCITY_ONLY,
-            0.0,
-            0.0,
-            0.0,
-            float(v[0]),
-            float(v[1]),
-            float(v[2]),
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        )
+        self._setpoint(VELOCITY_ONLY, np.zeros(3), v_W, time_boot_ms)
 
     def position_setpoint(self, p_local_W: np.ndarray, v_ff_W: np.ndarray, time_boot_ms: int) -> None:
         """Offboard position setpoint with velocity feed-forward (the vehicle's local ENU frame)."""
-        p, v = px4.enu_to_ned(p_local_W), px4.enu_to_ned(v_ff_W)
+        self._setpoint(POSITION_VELOCITY, p_local_W, v_ff_W, time_boot_ms)
+
+    def _setpoint(self, type_mask: int, p_W: np.ndarray, v_W: np.ndarray, time_boot_ms: int) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED, stamped with the autopilot time it answers (accelerations, yaw unused)."""
+        p, v = px4.enu_to_ned(p_W), px4.enu_to_ned(v_W)
         self.conn.mav.set_position_target_local_ned_send(
             max(0, int(time_boot_ms)),
             self.target_system,
             self.target_component,
             MAV.MAV_FRAME_LOCAL_NED,
-            POSITION_VELOCITY,
-            float(p[0]),
-            float(p[1]),
-            float(p[2]),
-            float(v[0]),
-            float(v[1]),
-            float(v[2]),
+            type_mask,
+            *(float(x) for x in p),
+            *(float(x) for x in v),
             0.0,
             0.0,
             0.0,
