@@ -11,8 +11,10 @@ answers and nothing depends on how busy the machine is.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -118,6 +120,15 @@ class RecordingBridge(SitlBridge):
             for c in self.commands
             if c.instance == instance and c.command == MAV.MAV_CMD_DO_SET_MODE and c.params[1:3] == (main, sub)
         ]
+
+
+@contextlib.contextmanager
+def socket_port() -> Iterator[int]:
+    """A UDP port free on 127.0.0.1 (released when the block is entered, for the caller to bind)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    yield port
 
 
 def open_autopilot(cfg: SkydockConfig, ports: MissionPorts, instance: int) -> Autopilot:
@@ -439,3 +450,108 @@ def test_command_stops_with_exit_3_when_the_sitl_goes_away_and_writes_companion_
     assert forged["child"] == 0 and forged["carrier"] == 0 and forged["child_used"] > 20
     assert carrier["why"] == "stopped" or carrier["why"].startswith("autopilot silent")
     assert np.isfinite(row["sim_time_s"])
+
+
+@pytest.mark.slow  # ~15-25 s: 34 s of simulated mission in one process
+@pytest.mark.xfail(
+    reason="a child node that starts after the carrier's takeoff never joins the mission: its supervisor starts in "
+    "GROUND and does not take up the carrier's phase (TAKEOFF/RELEASE), while the carrier waits in RELEASE for it; "
+    "a lockstep SITL awaits only the companions it has heard, so in run_mission a slow child start (ONNX Runtime "
+    "import under load) produced a 400 s mission stuck in RELEASE",
+    strict=True,
+)
+def test_a_child_node_that_starts_late_still_flies() -> None:
+    """The carrier's node flies alone; the child's starts 14 s into the run (the carrier in RELEASE). Whatever the
+    fix (the child takes up the carrier's phase, or the carrier does not take off without the child's node), the
+    child must be armed and released by 34 s."""
+    from skydock.commands.companion import _clock
+    from skydock.controllers.onnx_policy import load_runtime_policy
+    from skydock.controllers.policy import shipped_policy_path
+    from skydock.deploy.link import LinkEndpoint
+
+    cfg = SkydockConfig()  # the default lockstep timeout: the late node's start must not stall the world long
+    ports = MissionPorts.allocate()
+    bridge = RecordingBridge(cfg, "near", lockstep=True, base_port=ports.base, duration_s=34.0, radio_port=ports.radio)
+    key = new_key()
+    stop = threading.Event()
+    nodes: dict[str, Companion] = {}
+    aps: list[Autopilot] = []
+
+    def node(role: str, ap: Autopilot) -> None:
+        inst = CARRIER if role == "carrier" else CHILD
+        assert ap.wait_heartbeat(20.0) and ap.wait_utc(5.0)
+        link = LinkEndpoint(
+            f"udpout:127.0.0.1:{ports.radio + inst}", key, px4.sysid(inst), px4.sysid(1 - inst), cfg.deploy.link,
+            _clock(ap), link_id=inst,
+        )  # fmt: skip
+        policy = load_runtime_policy(shipped_policy_path("ppo"), "auto") if role == "child" else None
+        nodes[role] = Companion(role, cfg, ap, link, policy=policy)
+        nodes[role].run(stop=stop)
+        link.close()
+
+    def late_child() -> None:
+        while bridge.t_s < 14.0 and not stop.is_set():  # the carrier is in RELEASE by now (11.6 s after ~1 s)
+            time.sleep(0.01)
+        ap = open_autopilot(cfg, ports, CHILD)
+        aps.append(ap)
+        node("child", ap)
+
+    carrier_ap = open_autopilot(cfg, ports, CARRIER)
+    aps.append(carrier_ap)
+    threads = [threading.Thread(target=node, args=("carrier", carrier_ap), daemon=True)]
+    threads.append(threading.Thread(target=late_child, daemon=True))
+    try:
+        for th in threads:
+            th.start()
+        bridge.run()
+        stop.set()
+        for th in threads:
+            th.join(timeout=10.0)
+        releases = list(bridge.world.releases)
+    finally:
+        stop.set()
+        for ap in aps:
+            ap.close()
+        bridge.close()
+    assert "child" in nodes and nodes["child"].t0_ms is not None and nodes["child"].t0_ms >= 14000
+    assert any("->RELEASE" in what for _, who, what in nodes["child"].phase_log if who == "child")
+    assert releases and bridge.vehicles[CHILD].arming and bridge.vehicles[CHILD].arming[0]["armed"]
+
+
+class _CountingCamera:
+    """A FrameSource that never has a frame and counts how often it was asked for one."""
+
+    alive = True
+
+    def __init__(self) -> None:
+        self.reads = 0
+
+    def read(self, timeout_s: float) -> None:
+        self.reads += 1
+        time.sleep(min(timeout_s, 0.01))
+
+    def close(self) -> None:
+        self.alive = False
+
+
+@pytest.mark.xfail(
+    reason="the child builds its MarkerWorker (FiducialDetector: ~0.5 s wall, ~0.18 s CPU measured under load) on "
+    "the first terminal step that observes, inside the control step: bench_companion saw 180-380 ms steps there, a "
+    "setpoint gap at the start of the final approach; build and start it with the node instead",
+    strict=True,
+)
+def test_marker_worker_runs_before_the_terminal_phase(cfg: SkydockConfig) -> None:
+    from skydock.controllers.policy import load_policy, shipped_policy_path
+
+    with socket_port() as port:
+        ap = Autopilot(f"udpin:127.0.0.1:{port}", CHILD, (0.0, 0.0, 0.0))
+    cam = _CountingCamera()
+    node = Companion("child", cfg, ap, None, policy=load_policy(shipped_policy_path("ppo")), camera=cam)
+    try:
+        deadline = time.monotonic() + 3.0
+        while cam.reads == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert cam.reads > 0  # the detector thread is up and reading before any control step
+    finally:
+        node.close()
+        ap.close()
