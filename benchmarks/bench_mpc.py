@@ -11,12 +11,16 @@ Prints JSON with
   calls controllers on row subsets, so it cannot);
 * ``block_diagonal``: the same rows as one OSQP problem of ``B`` blocks per solve (``--blocks``), µs per
   row, iterations, and the largest action difference to the row-by-row solutions;
-* ``episodes``: terminal-world episodes/s of the MPC and of the PD (shipped gains) on the same
-  ``--episodes`` episodes, and the ratio.
+* ``episodes``: episodes/s (per wall and per process-CPU second) of the MPC and of the PD (shipped
+  gains) on the same ``--episodes`` terminal episodes (and ``--rigid-episodes`` MuJoCo ones), run as
+  ``skydock evaluate`` runs them, and the CPU-time ratio.
+
+Wall times on a shared machine include other processes' time slices (the p99 above all); the CPU
+times do not.
 
 The parameters are the registry's (``make_controller("mpc")``: the shipped tuned ones).
 
-    .venv/bin/python benchmarks/bench_mpc.py [--rows 2000] [--episodes 200] [--blocks 16,64]
+    .venv/bin/python benchmarks/bench_mpc.py [--rows 2000] [--episodes 200] [--rigid-episodes 0] [--blocks 16,64]
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from skydock.config import SkydockConfig
 from skydock.controllers.mpc import MPCController
 from skydock.controllers.policy import shipped_pd_gains_path
 from skydock.controllers.registry import make_controller
+from skydock.evaluation.campaign import evaluate_controllers
 from skydock.learning.rollouts import run_episodes
 from skydock.learning.tune_pd import pd_config_from_file
 from skydock.rng import SEED_SPACE_TUNE
@@ -62,6 +67,7 @@ def per_row(mpc: MPCController, obs: np.ndarray) -> dict[str, Any]:
     lo, hi, theta = p.bounds(obs)
     x0, y0 = theta @ p.warm_x.T, theta @ p.warm_y.T
     ext, clock = p._ext, time.perf_counter_ns
+    c0 = time.process_time()
     us = np.empty(len(obs))
     iters = np.empty(len(obs))
     fails = 0
@@ -75,12 +81,14 @@ def per_row(mpc: MPCController, obs: np.ndarray) -> dict[str, Any]:
         us[i] = (clock() - t0) / 1e3
         iters[i] = ext.info.iter
         fails += ext.info.status_val not in p.status_ok
+    cpu_us = 1e6 * (time.process_time() - c0) / len(obs)
     t0 = clock()
     mpc.act(obs.astype(np.float32))
     act_us = (clock() - t0) / 1e3 / len(obs)
     return {
         "rows": len(obs),
         **_stats(us),
+        "cpu_mean_us": round(cpu_us, 1),
         "act_us_per_row": round(act_us, 1),
         "iterations_mean": round(float(iters.mean()), 1),
         "iterations_p99": float(np.percentile(iters, 99)),
@@ -148,7 +156,7 @@ def block_diagonal(mpc: MPCController, obs: np.ndarray, blocks: int) -> dict[str
     iu = p.layout.u(0)
     u = np.empty((len(lo), 3))
     iters, fails = [], 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for s in range(0, len(lo), blocks):
         ext.update_data_vec(q=None, l=lo[s : s + blocks].ravel(), u=hi[s : s + blocks].ravel())
         ext.warm_start(x0[s : s + blocks].ravel(), y0[s : s + blocks].ravel())
@@ -159,7 +167,7 @@ def block_diagonal(mpc: MPCController, obs: np.ndarray, blocks: int) -> dict[str
         fails += ext.info.status_val not in p.status_ok
         x = ext.solution.x.reshape(blocks, n)
         u[s : s + blocks] = x[:, iu : iu + 3]
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     rows_u, ok, _ = p.solve_rows(obs)
     a = mpc.cfg.action
     scale = np.array([a.scale_xy_m_s, a.scale_xy_m_s, a.scale_z_m_s])
@@ -167,6 +175,7 @@ def block_diagonal(mpc: MPCController, obs: np.ndarray, blocks: int) -> dict[str
     return {
         "blocks": blocks,
         "us_per_row": round(1e6 * wall / len(obs), 1),
+        "cpu_us_per_row": round(1e6 * cpu / len(obs), 1),
         "iterations_mean_per_solve": round(float(np.mean(iters)), 1),
         "solver_failures_of_solves": int(fails),
         "max_action_difference_vs_rows": float(diff.max()) if diff.size else 0.0,
@@ -174,21 +183,27 @@ def block_diagonal(mpc: MPCController, obs: np.ndarray, blocks: int) -> dict[str
     }
 
 
-def episodes_per_s(cfg: SkydockConfig, episodes: int, seed: int) -> dict[str, Any]:
-    """Terminal-world episodes/s of the MPC and the PD (shipped gains) on the same episodes."""
-    out: dict[str, Any] = {"episodes": episodes, "world": "terminal"}
+def episodes_per_s(cfg: SkydockConfig, episodes: int, seed: int, world: str) -> dict[str, Any]:
+    """Episodes/s of the MPC and the PD (shipped gains) on the same episodes, as ``skydock evaluate`` runs them
+    (:func:`~skydock.evaluation.campaign.evaluate_controllers`: controllers act on the running rows only once
+    most have ended); wall and process CPU time (the CPU time is the fairer figure on a shared machine)."""
+    out: dict[str, Any] = {"episodes": episodes, "world": world}
     pd_cfg = pd_config_from_file(shipped_pd_gains_path(), cfg)
     for name, c in (("pd", pd_cfg), ("mpc", cfg)):
         ctrl = make_controller(name, c)
-        t0 = time.perf_counter()
-        table, _ = run_episodes(ctrl.act, c, episodes, seed, SEED_SPACE_TUNE, world="terminal")
-        wall = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), time.process_time()
+        table = evaluate_controllers(
+            {name: ctrl}, c, episodes=episodes, seed=seed, seed_space=SEED_SPACE_TUNE, trace_episodes=0, world=world
+        )[name]
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         out[name] = {
             "episodes_per_s": round(episodes / wall, 2),
+            "episodes_per_cpu_s": round(episodes / cpu, 2),
             "wall_s": round(wall, 2),
-            "success_rate": float(np.mean(table["outcome"] == Outcome.SUCCESS)),
+            "cpu_s": round(cpu, 2),
+            "success_rate": float(np.mean(table.outcome == Outcome.SUCCESS)),
         }
-    out["mpc_over_pd_time"] = round(out["pd"]["episodes_per_s"] / out["mpc"]["episodes_per_s"], 1)
+    out["mpc_over_pd_cpu_time"] = round(out["pd"]["episodes_per_cpu_s"] / out["mpc"]["episodes_per_cpu_s"], 1)
     return out
 
 
@@ -196,6 +211,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=2000, help="closed-loop observations timed one by one")
     ap.add_argument("--episodes", type=int, default=200, help="terminal episodes per controller for episodes/s")
+    ap.add_argument("--rigid-episodes", type=int, default=0, help="also time this many MuJoCo episodes (0: skip)")
     ap.add_argument("--blocks", default="16,64", help="comma-separated block counts of the block-diagonal problem")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
@@ -218,7 +234,8 @@ def main() -> None:
         "per_row": per_row(mpc, obs),
         "warm_start": warm_starts(mpc, tr),
         "block_diagonal": [block_diagonal(mpc, obs, int(b)) for b in args.blocks.split(",") if b.strip()],
-        "episodes": episodes_per_s(cfg, args.episodes, args.seed),
+        "episodes": [episodes_per_s(cfg, args.episodes, args.seed, "terminal")]
+        + ([episodes_per_s(cfg, args.rigid_episodes, args.seed, "rigid")] if args.rigid_episodes else []),
     }
     print(json.dumps(report, indent=2))
 

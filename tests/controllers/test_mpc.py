@@ -289,4 +289,5 @@ def test_mission_runs_the_mpc(tmp_path: Path) -> None:
     out = tmp_path / "mission"
     argv = ["mission", "--scenario", "near", "--trials", "1", "--controller", "mpc"]
     assert main([*argv, "--out", str(out), "--quiet"]) == 0
-    assert json.loads((out / "metrics.json").read_text())["controller"] == "mpc"
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["meta"]["controller"] == "mpc" and m["invariants_ok"]
