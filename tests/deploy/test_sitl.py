@@ -438,6 +438,8 @@ def test_lockstep_timeout_keeps_the_world_going(cfg: SkydockConfig) -> None:
         t0 = time.monotonic()
         r.bridge.run()  # a companion that never answers: each step waits out the timeout
         assert r.bridge.steps == 10 and r.bridge.stats.lockstep_timeouts == 10
+        assert r.bridge.stats.lockstep_timeout_t_s == pytest.approx([0.05 * k for k in range(10)])
+        assert not r.bridge.endpoints[0].streaming  # it never sent a setpoint
         assert time.monotonic() - t0 >= 10 * 0.02
     finally:
         r.close()

@@ -55,6 +55,16 @@ def test_mavsdk_arms_offboard_climbs_and_stops() -> None:
         pos = telemetry.position_velocity_ned()
         assert pos.position.down_m < -1.0 and pos.velocity.down_m_s < -0.5  # MAVSDK sees the climb
         assert telemetry.in_air()
+        # each step's messages arrive in one datagram (HEARTBEAT first, LOCAL_POSITION_NED last): MAVSDK parses
+        # every message of it, the ones between too (GPS_RAW_INT, ATTITUDE_QUATERNION, DISTANCE_SENSOR)
+        from mavsdk.plugins.telemetry import FixType
+
+        assert telemetry.gps_info().fix_type == FixType.RTK_FIXED
+        q = telemetry.attitude_quaternion()
+        assert abs(q.w**2 + q.x**2 + q.y**2 + q.z**2 - 1.0) < 1e-3
+        assert telemetry.distance_sensor().current_distance_m > 0.0
+        ep = bridge.endpoints[0]
+        assert ep.send_errors == 0 and ep.sent >= 4 * ep.datagrams
         offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
         offboard.stop()  # PX4: hold
         deadline = time.monotonic() + 5.0

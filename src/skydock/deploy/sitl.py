@@ -12,13 +12,14 @@ Every message is encoded and parsed by pymavlink (PX4's common dialect, MAVLink 
 Per control step (50 ms of simulated time): messages received since the last step are handled
 (commands are acknowledged at once), the vehicles' references drive the world one step, the
 vehicles' land detectors, auto-disarm and failsafes run on the new state, and each vehicle sends
-the streams due at this step (their ``time_boot_ms`` is the step's simulated time; the batch ends
-with LOCAL_POSITION_NED). Pacing: a real-time clock (``deploy.sitl.realtime_factor``), or with
-``lockstep`` the step waits until every vehicle that has a companion (a HEARTBEAT arrived on its
-port) has answered the step's telemetry with a SET_POSITION_TARGET_LOCAL_NED of ``time_boot_ms``
-at least the step's, at most ``deploy.sitl.lockstep_timeout_s`` of wall time (before any
-companion is seen, and once every companion has been silent for ``deploy.sitl.companion_timeout_s``,
-the clock paces the steps).
+the streams due at this step in one datagram per vehicle (their ``time_boot_ms`` is the step's
+simulated time; the batch ends with LOCAL_POSITION_NED). Pacing: a real-time clock
+(``deploy.sitl.realtime_factor``), or with ``lockstep`` the step waits until every vehicle that has a
+companion (a HEARTBEAT arrived on its port) has answered the step's telemetry with a
+SET_POSITION_TARGET_LOCAL_NED of ``time_boot_ms`` at least the step's, at most
+``deploy.sitl.lockstep_timeout_s`` of wall time (before any companion is seen, and once every companion
+has been silent for ``deploy.sitl.companion_timeout_s``, the clock paces the steps).
+When :meth:`SitlBridge.run` returns, each vehicle sends a last HEARTBEAT with MAV_STATE_POWEROFF.
 
 At the end (the duration, a stop request or SIGINT/SIGTERM in the command, or both vehicles
 landed and disarmed after flying) :meth:`SitlBridge.write_outputs` writes the mission trace,
@@ -28,6 +29,7 @@ protocol, the rates and what is PX4's and what is skydock's are in ``docs/sitl.m
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import select
@@ -36,6 +38,7 @@ import socket
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,10 +51,9 @@ from skydock.config import SkydockConfig, to_toml
 from skydock.deploy import px4
 from skydock.deploy.px4 import MAV
 from skydock.deploy.sitl_vehicle import CARRIER, CHILD, NavState, SitlVehicle, VehicleSpec
-from skydock.deploy.sitl_world import SensedState, SitlWorld
+from skydock.deploy.sitl_world import SitlWorld
 from skydock.errors import SkydockError
 from skydock.mission.trace import MissionTrace, PhaseTransition
-from skydock.rotations import quat_flu_enu_to_frd_ned, yaw_ned_rad
 from skydock.runio import write_text_atomic
 
 __all__ = [
@@ -72,6 +74,9 @@ PHASE_NAME = "SKD_PHASE"
 FLAG_NAMES = {"SKD_GATE": "gate_open", "SKD_QDOCK": "q_dock", "SKD_QC": "q_child", "SKD_QM": "q_carrier",
               "SKD_LINK": "link_up"}  # fmt: skip
 FIRMWARE_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255  # reported as PX4 v1.14.0 (official)
+# A step's messages to one vehicle go out in one datagram (as PX4's mavlink module sends its network buffer once per
+# loop iteration); skydock's cap, below an Ethernet MTU: a batch beyond it is split at message boundaries.
+MAX_DATAGRAM_BYTES = 1400
 
 # Streams of the bridge (Hz; capped by the 20 Hz control step), in the order sent within a step.
 DEFAULT_RATES_HZ: dict[str, float] = {
@@ -92,6 +97,97 @@ _MSG_NAMES = {v: k for k, v in _MSG_IDS.items()}
 
 class SitlError(SkydockError):
     """The bridge cannot start (a port in use, a bad option)."""
+
+
+class EnuToGeodetic:
+    """``pymap3d.enu2geodetic`` (WGS-84) about one fixed origin, for one point in plain floats.
+
+    The same formulas in the same order as pymap3d 3.x (ENU -> ECEF with the origin's rotation, then You (2000)'s
+    closed-form ECEF -> geodetic, eqs. 4a-4c, 7 and 13), without numpy's per-call cost on two-element arrays (the
+    bridge converts both RTK fixes every step); results agree with pymap3d to a few ulps. Points on the polar axis
+    (pymap3d's special case) go to pymap3d itself.
+    """
+
+    def __init__(self, lat0_deg: float, lon0_deg: float, h0_m: float) -> None:
+        ell = pymap3d.Ellipsoid.from_name("wgs84")
+        self.origin = (float(lat0_deg), float(lon0_deg), float(h0_m))
+        self.a, self.b = float(ell.semimajor_axis), float(ell.semiminor_axis)
+        self.E = math.sqrt(self.a**2 - self.b**2)
+        x0, y0, z0 = pymap3d.geodetic2ecef(lat0_deg, lon0_deg, h0_m)
+        self.x0, self.y0, self.z0 = float(x0), float(y0), float(z0)
+        lat0, lon0 = math.radians(lat0_deg), math.radians(lon0_deg)
+        self.sin_lat0, self.cos_lat0 = math.sin(lat0), math.cos(lat0)
+        self.sin_lon0, self.cos_lon0 = math.sin(lon0), math.cos(lon0)
+
+    def __call__(self, east_m: float, north_m: float, up_m: float) -> tuple[float, float, float]:
+        """(latitude deg, longitude deg, ellipsoidal height m) of an ENU point (m) about the origin."""
+        t = self.cos_lat0 * up_m - self.sin_lat0 * north_m
+        w = self.sin_lat0 * up_m + self.cos_lat0 * north_m
+        u = self.cos_lon0 * t - self.sin_lon0 * east_m
+        v = self.sin_lon0 * t + self.cos_lon0 * east_m
+        x, y, z = self.x0 + u, self.y0 + v, self.z0 + w
+        a, b, E = self.a, self.b, self.E
+        r = math.sqrt(x**2 + y**2 + z**2)
+        uu = math.sqrt(0.5 * (r**2 - E**2) + 0.5 * math.hypot(r**2 - E**2, 2 * E * z))  # eqn. 4a
+        hxy = math.hypot(x, y)
+        huE = math.hypot(uu, E)
+        if abs(uu) <= 1e-8 or abs(hxy) <= 1e-8:  # pymap3d's isclose(u, 0) | isclose(hxy, 0)
+            lat, lon, h = pymap3d.enu2geodetic(east_m, north_m, up_m, *self.origin)
+            return float(lat), float(lon), float(h)
+        beta = math.atan(huE / uu * z / hxy)  # eqn. 4b
+        beta += ((b * uu - a * huE + E**2) * math.sin(beta)) / (
+            a * huE * 1 / math.cos(beta) - E**2 * math.cos(beta)
+        )  # eqn. 13
+        lat = math.atan(a / b * math.tan(beta))  # eqn. 4c
+        lon = math.atan2(y, x)
+        alt = math.hypot(z - b * math.sin(beta), hxy - a * math.cos(beta))  # eqn. 7
+        if x**2 / a**2 + y**2 / a**2 + z**2 / b**2 < 1:  # inside the ellipsoid
+            alt = -alt
+        return math.degrees(lat), math.degrees(lon), alt
+
+
+_S = math.sqrt(0.5)
+_Q_NED_ENU = (0.0, _S, _S, 0.0)  # rotations.Q_NED_ENU
+_Q_FLU_FRD = (0.0, 1.0, 0.0, 0.0)  # rotations.Q_FLU_FRD
+
+
+def _qmul(p: tuple[float, ...], q: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hamilton product of two wxyz quaternions (:func:`skydock.rotations.quat_mul` on plain floats)."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
+
+
+def quat_frd_ned(q_enu_flu_wxyz: list[float]) -> tuple[float, float, float, float]:
+    """:func:`skydock.rotations.quat_flu_enu_to_frd_ned` of one quaternion on plain floats (the same operations:
+    equal results), for the two attitudes the bridge converts every step."""
+    w, x, y, z = q_enu_flu_wxyz
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    out = _qmul(_qmul(_Q_NED_ENU, (w / n, x / n, y / n, z / n)), _Q_FLU_FRD)
+    return (-out[0], -out[1], -out[2], -out[3]) if out[0] < 0.0 else out
+
+
+@dataclass
+class _Telemetry:
+    """One vehicle's telemetry values of one step, in PX4's frames: local NED about the vehicle's start, FRD."""
+
+    p_W: list[float]  # RTK position of the body origin, world ENU, m
+    v_W: list[float]  # RTK velocity, world ENU, m/s
+    lat_e7: int  # degE7
+    lon_e7: int  # degE7
+    alt_mm: int  # ellipsoidal height, mm
+    p_ned: tuple[float, float, float]  # local NED, m
+    v_ned: tuple[float, float, float]  # m/s
+    q_frd_ned: tuple[float, float, float, float]  # wxyz, body FRD -> NED
+    rates_frd: tuple[float, float, float]  # body rates, FRD, rad/s
+    hdg_cdeg: int  # heading, cdeg
+    range_m: float
+    range_ok: bool
 
 
 def parse_outages(text: str, key: str = "deploy.sitl.radio_outages") -> list[tuple[float, float]]:
@@ -150,10 +246,14 @@ class Endpoint:
         self.mav = MAV.MAVLink(self, srcSystem=spec.sysid, srcComponent=MAV.MAV_COMP_ID_AUTOPILOT1)
         self.parser = MAV.MAVLink(None)
         self.parser.robust_parsing = True
-        self.sent = 0
-        self.send_errors = 0
+        self.sent = 0  # messages
+        self.datagrams = 0
+        self.send_errors = 0  # messages whose datagram could not be sent
+        self._batch: list[bytes] | None = None
+        self._batch_bytes = 0
         self.received: Counter[str] = Counter()
         self.heartbeat_seen = False  # a HEARTBEAT arrived on this port
+        self.streaming = False  # a SET_POSITION_TARGET_LOCAL_NED addressed to us has arrived
         self.last_rx_wall = -math.inf  # host monotonic time of the newest message
         self.companion_timeout_s = math.inf
         self.answered_ms = -1  # newest time_boot_ms of a SET_POSITION_TARGET_LOCAL_NED addressed to us
@@ -165,12 +265,42 @@ class Endpoint:
         return self.heartbeat_seen and time.monotonic() - self.last_rx_wall <= self.companion_timeout_s
 
     def write(self, buf: bytes) -> None:
-        """pymavlink's ``file.write``: one datagram per message to the current remote address."""
+        """pymavlink's ``file.write``: inside :meth:`batch` the message joins the pending datagram, else it is
+        sent at once as a datagram of its own (to the current remote address)."""
+        if self._batch is None:
+            self._sendto(bytes(buf), 1)
+            return
+        if self._batch_bytes + len(buf) > MAX_DATAGRAM_BYTES and self._batch:
+            self._flush()
+        self._batch.append(bytes(buf))
+        self._batch_bytes += len(buf)
+
+    @contextlib.contextmanager
+    def batch(self) -> Iterator[None]:
+        """Collect the messages written meanwhile into as few datagrams as fit :data:`MAX_DATAGRAM_BYTES` (as
+        PX4's mavlink module fills its network buffer and sends it once per loop iteration)."""
+        if self._batch is not None:  # nested: the outer batch sends
+            yield
+            return
+        self._batch, self._batch_bytes = [], 0
         try:
-            self.sock.sendto(bytes(buf), self.remote)
-            self.sent += 1
+            yield
+        finally:
+            self._flush()
+            self._batch = None
+
+    def _flush(self) -> None:
+        if self._batch:
+            self._sendto(b"".join(self._batch), len(self._batch))
+        self._batch, self._batch_bytes = [], 0
+
+    def _sendto(self, data: bytes, messages: int) -> None:
+        try:
+            self.sock.sendto(data, self.remote)
+            self.sent += messages
+            self.datagrams += 1
         except OSError:
-            self.send_errors += 1
+            self.send_errors += messages
 
     def receive(self) -> list[Any]:
         """Every message waiting on the socket (the sender becomes the remote address)."""
@@ -194,6 +324,7 @@ class Endpoint:
 @dataclass
 class _Stats:
     lockstep_timeouts: int = 0
+    lockstep_timeout_t_s: list[float] = field(default_factory=list)  # simulated times of the first 50
     wall_start: float = field(default_factory=time.monotonic)
     wall_end: float = math.nan
     end_reason: str = ""
@@ -236,14 +367,17 @@ class SitlBridge:
         self.endpoints: list[Endpoint] = []
         self.camera: Any = None
         self.radio: Any = None
-        self.camera_frames = 0
-        self.camera_rendered = 0
+        self.camera_frames = 0  # published
+        self.camera_rendered = 0  # of those, rendered (the others blank: the marker cannot be in view)
+        self.camera_unwatched = 0  # frames due while no client was connected (neither rendered nor published)
         self.camera_port, self.radio_port = camera_port, radio_port
         # attacker / faulty-sender packets the relay injects (skydock.deploy.radio.InjectionPlan); its forged
         # states carry the simulated UTC the companions' link checks them against
         self.radio_inject = radio_inject
         try:
             self.endpoints = [Endpoint(CARRIER, self.base_port), Endpoint(CHILD, self.base_port)]
+            if camera_port is not None:  # listening before the world is built: the child's companion may connect
+                self._listen_camera(camera_port)
             self.world = SitlWorld(cfg, scenario, seed=seed, trial=trial)
         except BaseException:
             self.close()
@@ -259,15 +393,19 @@ class SitlBridge:
             for i, spec in enumerate((CARRIER, CHILD))
         ]
         self.dt = w.dt
+        self.camera_every = self._interval(self.scfg.camera_rate_hz)  # control steps per camera frame
         self.steps = 0
         self.transitions: list[PhaseTransition] = []
         self.phase_history: list[list[dict[str, Any]]] = [[], []]
         self.flags_seen: set[str] = set()
         self.attempts = 0
         self._ended_at: float | None = None
-        self._cache: tuple[Any, np.ndarray] = (None, np.zeros((3, 2)))
-        self._q_cache: tuple[int, np.ndarray] = (-1, np.zeros((2, 4)))
+        self.geodetic = EnuToGeodetic(*self.origin)
+        self._tel_step = -1
+        self._tel: list[_Telemetry] = []
+        self._range_max_cm = round(self.world._range_max_m() * 100.0)
         self._started = False
+        self._powered_off = False
         for ep in self.endpoints:
             ep.intervals = {k: self._interval(hz) for k, hz in DEFAULT_RATES_HZ.items()}
             ep.companion_timeout_s = float(self.scfg.companion_timeout_s)
@@ -283,20 +421,25 @@ class SitlBridge:
 
     # ------------------------------------------------------------------ hooks
 
-    def _start_camera(self, port: int) -> None:
+    def _listen_camera(self, port: int) -> None:
         try:
             from skydock.deploy.camera_stream import CameraStreamServer
         except ImportError as exc:  # pragma: no cover - the module ships with skydock.deploy
             raise SitlError(f"--camera-port: the camera stream is not available ({exc})") from None
+        self.camera = CameraStreamServer(HOST, int(port)).start()
+
+    def _start_camera(self, port: int) -> None:
+        """The renderer of the child camera's frames (the stream listens since :meth:`_listen_camera`)."""
         from skydock.autonomy.vision.camera import CameraMount
         from skydock.vision.render import FastRenderer
 
+        if self.camera is None:
+            self._listen_camera(port)
         self.renderer = FastRenderer(self.cfg)
         cam = self.cfg.vision.camera
         self.blank = np.full((cam.height_px, cam.width_px), 128, dtype=np.uint8)
         self.max_range2 = float(self.cfg.sensors.marker.max_range_m) ** 2
         self.mount = CameraMount.from_config(self.cfg.vision.camera, self.cfg.rigid_world.seated_com_height_m)
-        self.camera = CameraStreamServer(HOST, int(port)).start()
 
     def _start_radio(self, port: int) -> None:
         try:
@@ -323,8 +466,12 @@ class SitlBridge:
         self.radio.start()
 
     def _publish_camera(self) -> None:
+        """This step's child camera frame to the stream's clients; nothing is rendered while none is connected."""
         from skydock.autonomy.vision.camera import camera_in_deck
 
+        if self.camera.client_count == 0:
+            self.camera_unwatched += 1
+            return
         R_W_B, p_com, R_W_D, p_D = self.world.camera_pose()
         R_D_C, p_D_C = camera_in_deck(R_W_B, p_com, R_W_D, p_D, self.mount)
         visible = float(p_D_C @ p_D_C) <= self.max_range2 and self.renderer.marker_in_frame(R_D_C, p_D_C)
@@ -362,9 +509,10 @@ class SitlBridge:
         for ep in self.endpoints:
             if ep.sock not in ready:
                 continue
-            for msg in ep.receive():
-                n += 1
-                self._handle(ep, msg)
+            with ep.batch():  # the answers (COMMAND_ACK, STATUSTEXT, requested messages) in one datagram
+                for msg in ep.receive():
+                    n += 1
+                    self._handle(ep, msg)
         return n
 
     def _for_us(self, ep: Endpoint, system: int, component: int | None = None) -> bool:
@@ -407,6 +555,7 @@ class SitlBridge:
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             if not self._for_us(ep, msg.target_system, msg.target_component):
                 return
+            ep.streaming = True
             ep.answered_ms = max(ep.answered_ms, int(msg.time_boot_ms))
             veh.setpoint(
                 int(msg.coordinate_frame), int(msg.type_mask), (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
@@ -478,31 +627,46 @@ class SitlBridge:
         veh.statustexts.clear()
 
     def _send_streams(self) -> None:
+        """Each vehicle's pending STATUSTEXTs, then the streams due at this step, in one datagram per vehicle."""
         k = self.steps
-        for ep in self.endpoints:
-            for name in DEFAULT_RATES_HZ:
-                every = ep.intervals.get(name, 0)
-                if every > 0 and k % every == 0:
-                    self._send_message(ep, name)
+        for ep, veh in zip(self.endpoints, self.vehicles, strict=True):
+            with ep.batch():
+                self._flush_text(ep, veh)
+                for name in DEFAULT_RATES_HZ:
+                    every = ep.intervals.get(name, 0)
+                    if every > 0 and k % every == 0:
+                        self._send_message(ep, name)
 
-    def _geodetic(self) -> np.ndarray:
-        """(3, 2) latitude, longitude (deg) and ellipsoidal height (m) of both RTK fixes of this step (cached)."""
-        key = ("geo", self.steps)
-        if self._cache[0] != key:
-            p = self.world.sensed.p_body_W
-            self._cache = (key, np.array(pymap3d.enu2geodetic(p[:, 0], p[:, 1], p[:, 2], *self.origin)))
-        return self._cache[1]
-
-    def _q_frd_ned(self) -> np.ndarray:
-        """(2, 4) both attitudes FRD -> NED of this step (cached)."""
-        if self._q_cache[0] != self.steps:
-            self._q_cache = (self.steps, np.asarray(quat_flu_enu_to_frd_ned(self.world.sensed.quat_wxyz)))
-        return self._q_cache[1]
+    def _telemetry(self) -> list[_Telemetry]:
+        """Both vehicles' telemetry values of this step (computed once per step, in plain floats)."""
+        if self._tel_step == self.steps:
+            return self._tel
+        s = self.world.sensed
+        q_all = [quat_frd_ned(q) for q in s.quat_wxyz.tolist()]
+        out = []
+        for i, (p, v, q, w, r, ok) in enumerate(
+            zip(s.p_body_W.tolist(), s.v_body_W.tolist(), q_all, s.omega_B.tolist(), s.range_m.tolist(),
+                s.range_ok.tolist(), strict=True)
+        ):  # fmt: skip
+            o = self.vehicles[i].origin_W_m
+            lat, lon, h = self.geodetic(p[0], p[1], p[2])
+            qw, qx, qy, qz = q
+            yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+            out.append(
+                _Telemetry(
+                    p_W=p, v_W=v, lat_e7=round(lat * 1e7), lon_e7=round(lon * 1e7), alt_mm=round(h * 1e3),
+                    p_ned=(p[1] - float(o[1]), p[0] - float(o[0]), -(p[2] - float(o[2]))),
+                    v_ned=(v[1], v[0], -v[2]), q_frd_ned=(qw, qx, qy, qz), rates_frd=(w[0], -w[1], -w[2]),
+                    hdg_cdeg=round(math.degrees(yaw) * 100.0) % 36000,
+                    range_m=r, range_ok=bool(ok) and math.isfinite(r),
+                )
+            )  # fmt: skip
+        self._tel_step, self._tel = self.steps, out
+        return out
 
     def _send_message(self, ep: Endpoint, name: str) -> None:
         i = ep.spec.instance
         veh = self.vehicles[i]
-        s: SensedState = self.world.sensed
         mav = ep.mav
         tb = self.time_boot_ms
         if name == "HEARTBEAT":
@@ -518,48 +682,42 @@ class SitlBridge:
                     | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)  # fmt: skip
             mav.autopilot_version_send(caps, FIRMWARE_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, ep.spec.sysid)
         elif name == "HOME_POSITION":
-            lat, lon, h = pymap3d.enu2geodetic(*veh.home_W_m, *self.origin)
+            lat, lon, h = self.geodetic(*(float(c) for c in veh.home_W_m))
             x, y, z = veh.local_ned(veh.home_W_m)
             mav.home_position_send(
                 round(lat * 1e7), round(lon * 1e7), round(h * 1e3), float(x), float(y), float(z),
                 [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, round(self.t_s * 1e6),
             )  # fmt: skip
-        elif name in ("GPS_RAW_INT", "GLOBAL_POSITION_INT"):
-            p, v = s.p_body_W[i], s.v_body_W[i]
-            lat, lon, h = self._geodetic()[:, i]
-            lat_i, lon_i, alt_mm = round(lat * 1e7), round(lon * 1e7), round(h * 1e3)
-            v_ned = px4.enu_to_ned(v)
-            if name == "GLOBAL_POSITION_INT":
-                yaw = float(yaw_ned_rad(self._q_frd_ned()[i]))
-                hdg = round(math.degrees(yaw) * 100.0) % 36000
-                rel_mm = round((p[2] - veh.home_W_m[2]) * 1e3)
-                vx, vy, vz = (int(np.clip(round(c * 100.0), -32768, 32767)) for c in v_ned)
-                mav.global_position_int_send(tb, lat_i, lon_i, alt_mm, rel_mm, vx, vy, vz, hdg)
-            else:
-                rtk = self.cfg.sensors.rtk
-                speed = math.hypot(v[0], v[1])
-                cog = round(math.degrees(math.atan2(v[0], v[1])) * 100.0) % 36000 if speed > 0.2 else 65535
-                mav.gps_raw_int_send(
-                    round(self.t_s * 1e6), MAV.GPS_FIX_TYPE_RTK_FIXED, lat_i, lon_i, alt_mm, 50, 80,
-                    min(round(speed * 100.0), 65534), cog, 24, alt_mm, round(rtk.sigma_horizontal_m * 1e3),
-                    round(rtk.sigma_vertical_m * 1e3), round(rtk.velocity_sigma_m_s * 1e3), 0, 0,
-                )  # fmt: skip
+        elif name == "GLOBAL_POSITION_INT":
+            t = self._telemetry()[i]
+            rel_mm = round((t.p_W[2] - float(veh.home_W_m[2])) * 1e3)
+            vx, vy, vz = (min(max(round(c * 100.0), -32768), 32767) for c in t.v_ned)
+            mav.global_position_int_send(tb, t.lat_e7, t.lon_e7, t.alt_mm, rel_mm, vx, vy, vz, t.hdg_cdeg)
+        elif name == "GPS_RAW_INT":
+            t = self._telemetry()[i]
+            rtk = self.cfg.sensors.rtk
+            v = t.v_W
+            speed = math.hypot(v[0], v[1])
+            cog = round(math.degrees(math.atan2(v[0], v[1])) * 100.0) % 36000 if speed > 0.2 else 65535
+            mav.gps_raw_int_send(
+                round(self.t_s * 1e6), MAV.GPS_FIX_TYPE_RTK_FIXED, t.lat_e7, t.lon_e7, t.alt_mm, 50, 80,
+                min(round(speed * 100.0), 65534), cog, 24, t.alt_mm, round(rtk.sigma_horizontal_m * 1e3),
+                round(rtk.sigma_vertical_m * 1e3), round(rtk.velocity_sigma_m_s * 1e3), 0, 0,
+            )  # fmt: skip
         elif name == "ATTITUDE_QUATERNION":
-            q = self._q_frd_ned()[i]
-            w = s.omega_B[i]
-            mav.attitude_quaternion_send(tb, *(float(x) for x in q), float(w[0]), float(-w[1]), float(-w[2]))
+            t = self._telemetry()[i]
+            mav.attitude_quaternion_send(tb, *t.q_frd_ned, *t.rates_frd)
         elif name == "DISTANCE_SENSOR":
-            max_cm = round(self.world._range_max_m() * 100.0)
-            r, ok = float(s.range_m[i]), bool(s.range_ok[i]) and math.isfinite(float(s.range_m[i]))
-            cur = int(np.clip(round(r * 100.0), 1, max_cm)) if ok else max_cm + 1
+            t = self._telemetry()[i]
+            max_cm = self._range_max_cm
+            cur = min(max(round(t.range_m * 100.0), 1), max_cm) if t.range_ok else max_cm + 1
             mav.distance_sensor_send(
                 tb, 1, max_cm, cur, MAV.MAV_DISTANCE_SENSOR_LASER, 0, ep.spec.range_orientation, 255, 0.0, 0.0,
-                [0.0, 0.0, 0.0, 0.0], 100 if ok else 1,
+                [0.0, 0.0, 0.0, 0.0], 100 if t.range_ok else 1,
             )  # fmt: skip
         elif name == "LOCAL_POSITION_NED":
-            x, y, z = veh.local_ned(s.p_body_W[i])
-            vx, vy, vz = px4.enu_to_ned(s.v_body_W[i])
-            mav.local_position_ned_send(tb, float(x), float(y), float(z), float(vx), float(vy), float(vz))
+            t = self._telemetry()[i]
+            mav.local_position_ned_send(tb, *t.p_ned, *t.v_ned)
 
     # ------------------------------------------------------------------ stepping
 
@@ -596,11 +754,9 @@ class SitlBridge:
         self.steps += 1
         self._update_vehicles()
         w.record(self.attempts)
-        if self.camera is not None:
+        if self.camera is not None and self.steps % self.camera_every == 0:
             self._publish_camera()
         self._send_streams()
-        for ep, v in zip(self.endpoints, self.vehicles, strict=True):
-            self._flush_text(ep, v)
 
     def _update_vehicles(self) -> None:
         s = self.world.sensed
@@ -650,6 +806,8 @@ class SitlBridge:
                     left = deadline - time.monotonic()
                     if left <= 0.0:
                         self.stats.lockstep_timeouts += 1
+                        if len(self.stats.lockstep_timeout_t_s) < 50:
+                            self.stats.lockstep_timeout_t_s.append(round(self.t_s, 3))
                         break
                     self.poll(min(left, 0.05))
             if self.stop_event.is_set():
@@ -659,6 +817,19 @@ class SitlBridge:
             now = time.monotonic()
             next_wall = now + dt_wall if locked else max(next_wall + dt_wall, now - dt_wall)
         self.stats.wall_end = time.monotonic()
+        self.power_off()
+
+    def power_off(self) -> None:
+        """Tell each vehicle's clients that the simulation ends: one HEARTBEAT with system_status MAV_STATE_POWEROFF
+        ("initialized its power-down sequence, will shut down now"; skydock's choice, so that a companion can stop at
+        once instead of waiting out its autopilot timeout). Sent once, by :meth:`run` when it returns."""
+        if self._powered_off:
+            return
+        self._powered_off = True
+        for ep, veh in zip(self.endpoints, self.vehicles, strict=True):
+            ep.mav.heartbeat_send(
+                ep.spec.mav_type, MAV.MAV_AUTOPILOT_PX4, veh.base_mode, veh.custom_mode, MAV.MAV_STATE_POWEROFF
+            )
 
     def _has_companion(self) -> bool:
         return any(ep.companion for ep in self.endpoints)
@@ -715,6 +886,7 @@ class SitlBridge:
                 "udp_bound": f"{HOST}:{ep.bind_port}",
                 "udp_remote": f"{ep.remote[0]}:{ep.remote[1]}",
                 "companion_seen": ep.heartbeat_seen,
+                "companion_streamed_setpoints": ep.streaming,
                 "final_mode": v.mode,
                 "armed": v.armed,
                 "landed": v.landed,
@@ -727,6 +899,7 @@ class SitlBridge:
                 "phase_history": hist,
                 "messages_received": dict(ep.received),
                 "messages_sent": ep.sent,
+                "datagrams_sent": ep.datagrams,
                 "send_errors": ep.send_errors,
             }
         out: dict[str, Any] = {
@@ -741,6 +914,7 @@ class SitlBridge:
             "real_time_factor": round(self.t_s / wall, 3) if wall > 0 else None,
             "steps_per_wall_s": round(self.steps / wall, 2) if wall > 0 else None,
             "lockstep_timeouts": self.stats.lockstep_timeouts,
+            "lockstep_timeout_t_s": self.stats.lockstep_timeout_t_s,
             "end_reason": self.stats.end_reason,
             "vehicles": vehicles,
             "latch": {"captures_t_s": self.world.captures, "releases_t_s": self.world.releases},
@@ -749,7 +923,9 @@ class SitlBridge:
             "ignored_messages": dict(self.stats.ignored),
         }
         if self.camera is not None:
-            out["camera"] = {"port": self.camera.port, "frames": self.camera_frames, "rendered": self.camera_rendered}
+            out["camera"] = {"port": self.camera.port, "rate_hz": round(1.0 / (self.camera_every * self.dt), 3),
+                             "frames": self.camera_frames, "rendered": self.camera_rendered,
+                             "unwatched": self.camera_unwatched}  # fmt: skip
         if self.radio is not None:
             out["radio"] = {"carrier_port": self.radio.carrier_port, "child_port": self.radio.child_port,
                             "outages": self.outages, **self.radio.stats()}  # fmt: skip

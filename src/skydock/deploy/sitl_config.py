@@ -114,6 +114,15 @@ class SitlConfig:
         doc="Without lockstep (skydock's choice): simulated seconds per wall second of the pacing clock "
         "(1 = real time, as PX4 SITL runs).",
     )
+    camera_rate_hz: float = param(
+        20.0,
+        unit="Hz",
+        lo=0.1,
+        hi=1000.0,
+        doc="Child camera stream (--camera-port): frame rate, as a whole number of control steps per frame (at most "
+        "one frame per step; skydock's choice: every 20 Hz step, within the paper's OpenMV camera's 'up to 30 "
+        "fps'). A frame is rendered only while a client is connected to the stream.",
+    )
     radio_loss_prob: float = param(
         0.05,
         unit="1",

@@ -21,6 +21,7 @@ the carrier's body origin is its centre of mass, the child's too.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -149,29 +150,29 @@ class SitlWorld(MissionWorld):
         pC, vC = self.nav_rtk_C.measure(st["p_C"], st["v_C"], noise[1])
         self._ranges = self._sense_ranges(st, noise)
         rC, rC_ok, rM, rM_ok = self._ranges
-        o = self.origin[0]
-        body_true = np.stack([self.qpos[0, 0, :3], self.qpos[0, 1, :3]]) - o
+        body_true = self.qpos[0, :2, :3] - self.origin[0]  # (2, 3): carrier, child
         err = np.stack([pM[0] - st["p_M"][0], pC[0] - st["p_C"][0]])
         self._rtk_err = err
-        v_true = np.stack([self.qvel[0, 0, :3], self.qvel[0, 1, :3]])
+        v_true = self.qvel[0, :2, :3].copy()
         captured = bool(self.captured()[0])
         # land detector's conditions (truth): the carrier resting on the ground; the child on the deck
         # (feet in contact, or latched) or on the ground, still relative to what it stands on
+        (vMx, vMy, vMz), (vCx, vCy, vCz) = v_true.tolist()
         on_ground_M = (
-            body_true[0, 2] - self.rest_z_M < LANDED_AGL_M and float(np.linalg.norm(v_true[0])) < STILL_SPEED_M_S
+            float(body_true[0, 2]) - self.rest_z_M < LANDED_AGL_M and math.hypot(vMx, vMy, vMz) < STILL_SPEED_M_S
         )
-        v_rel = v_true[1] - v_true[0]
-        on_deck = (captured or bool(self.contacts.in_contact[0])) and float(np.linalg.norm(v_rel)) < STILL_SPEED_M_S
-        gear_z = st["p_C"][0, 2] - self.mission.ground_altitude_m
-        on_ground_C = gear_z < GROUND_GEAR_M and float(np.linalg.norm(v_true[1])) < STILL_SPEED_M_S
+        still_rel = math.hypot(vCx - vMx, vCy - vMy, vCz - vMz) < STILL_SPEED_M_S
+        on_deck = (captured or bool(self.contacts.in_contact[0])) and still_rel
+        gear_z = float(st["p_C"][0, 2]) - self.mission.ground_altitude_m
+        on_ground_C = gear_z < GROUND_GEAR_M and math.hypot(vCx, vCy, vCz) < STILL_SPEED_M_S
         return SensedState(
             t_s=self.t_s,
             p_body_W=body_true + err,
             v_body_W=np.stack([vM[0], vC[0]]),
             p_true_W=body_true,
             v_true_W=v_true,
-            quat_wxyz=np.stack([self.qpos[0, 0, 3:], self.qpos[0, 1, 3:]]).copy(),
-            omega_B=np.stack([self.qvel[0, 0, 3:], self.qvel[0, 1, 3:]]).copy(),
+            quat_wxyz=self.qpos[0, :2, 3:].copy(),
+            omega_B=self.qvel[0, :2, 3:].copy(),
             range_m=np.array([rM[0], rC[0]]),
             range_ok=np.array([bool(rM_ok[0]), bool(rC_ok[0])]),
             on_support=np.array([on_ground_M, on_deck or on_ground_C]),
