@@ -369,29 +369,54 @@ def restore_signals() -> Iterator[None]:
 
 
 def test_command_stops_with_exit_3_when_the_sitl_goes_away_and_writes_companion_json(
-    cfg: SkydockConfig, tmp_path: Path, capsys: pytest.CaptureFixture[str], restore_signals: None
+    cfg: SkydockConfig,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    restore_signals: None,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """``skydock companion`` (child, in-process) with the carrier's node on a thread; the bridge stops after
     4 s of simulated time: autopilot_timeout_s later the child's command returns 3, having written what the
-    end-to-end runner reads."""
+    end-to-end runner reads. The bridge starts once the command has bound its autopilot socket and steps once
+    both companions are heard, so both nodes fly the same 4 s however long the command takes to start."""
+    import skydock.deploy.autopilot as autopilot_module
     from skydock.commands.companion import _clock
     from skydock.deploy.e2e import forged_states_used
     from skydock.deploy.keys import load_key
     from skydock.deploy.link import LinkEndpoint
 
     ports = MissionPorts.allocate()
-    timeout_s = 0.5
+    timeout_s = 1.5  # > the 1 s HEARTBEAT interval: the bridge holds t = 0 until it has heard both nodes
     bridge = SitlBridge(cfg, "near", lockstep=True, base_port=ports.base, duration_s=4.0, radio_port=ports.radio)
     key = tmp_path / "link.key"
     write_key(key)
     carrier_ap = open_autopilot(cfg, ports, CARRIER)
     out = tmp_path / "child"
-    sitl_th = threading.Thread(target=bridge.run, daemon=True)
+    bound = threading.Event()
+
+    class BoundAutopilot(Autopilot):  # what the command opens: tells the bridge thread it may start
+        def __init__(self, *a: Any, **k: Any) -> None:
+            super().__init__(*a, **k)
+            bound.set()
+
+    monkeypatch.setattr(autopilot_module, "Autopilot", BoundAutopilot)
+
+    def sitl_run() -> None:
+        if not bound.wait(60.0):
+            return
+        bridge.start()  # t = 0 (HEARTBEAT, SYSTEM_TIME) reaches both bound sockets
+        deadline = time.monotonic() + 30.0
+        while not all(ep.heartbeat_seen for ep in bridge.endpoints) and time.monotonic() < deadline:
+            bridge.poll(0.05)
+        bridge.run()
+
+    sitl_th = threading.Thread(target=sitl_run, daemon=True)
     stop = threading.Event()
     carrier: dict[str, Any] = {}
 
     def carrier_run() -> None:
         assert carrier_ap.wait_heartbeat(10.0) and carrier_ap.wait_utc(5.0)
+        carrier_ap.heartbeat(min_interval_s=0.0)  # the first one went nowhere (no address before t = 0 arrived)
         link = LinkEndpoint(
             f"udpout:127.0.0.1:{ports.radio}", load_key(key), 1, 2, cfg.deploy.link, _clock(carrier_ap), link_id=0
         )
@@ -432,11 +457,12 @@ def test_command_stops_with_exit_3_when_the_sitl_goes_away_and_writes_companion_
     printed = json.loads(captured.out.strip().splitlines()[-1])
     assert printed["role"] == "child" and printed["stopped"] == f"autopilot silent for {timeout_s:g} s"
     assert bridge.stats.end_reason == "duration reached" and wall < 20.0
+    assert bridge.stats.lockstep_timeouts == 0, (bridge.stats.lockstep_timeouts, bridge.wall_s)
     summary = json.loads((out / "companion.json").read_text())
     for k in ("role", "scenario", "ticks", "setpoints", "policy_steps", "setpoint_gap_max_s", "step_ms_median",
               "step_ms_p99", "commands", "final_phase", "attempts", "transitions", "link", "mode", "stopped"):  # fmt: skip
         assert k in summary, k
-    assert summary["stopped"] == printed["stopped"] and summary["final_phase"] == "TAKEOFF"
+    assert summary["stopped"] == printed["stopped"] and summary["final_phase"] == "TAKEOFF", summary
     assert summary["setpoints"] >= 40 and summary["ticks"] > 20 and summary["link"]["accepted"] > 20
     assert math.isfinite(summary["step_ms_p99"]) and summary["setpoint_gap_max_s"] < 10.0
     # what deploy.e2e.run_mission builds from the three processes' files
@@ -453,13 +479,6 @@ def test_command_stops_with_exit_3_when_the_sitl_goes_away_and_writes_companion_
 
 
 @pytest.mark.slow  # ~15-25 s: 34 s of simulated mission in one process
-@pytest.mark.xfail(
-    reason="a child node that starts after the carrier's takeoff never joins the mission: its supervisor starts in "
-    "GROUND and does not take up the carrier's phase (TAKEOFF/RELEASE), while the carrier waits in RELEASE for it; "
-    "a lockstep SITL awaits only the companions it has heard, so in run_mission a slow child start (ONNX Runtime "
-    "import under load) produced a 400 s mission stuck in RELEASE",
-    strict=True,
-)
 def test_a_child_node_that_starts_late_still_flies() -> None:
     """The carrier's node flies alone; the child's starts 14 s into the run (the carrier in RELEASE). Whatever the
     fix (the child takes up the carrier's phase, or the carrier does not take off without the child's node), the
@@ -534,12 +553,6 @@ class _CountingCamera:
         self.alive = False
 
 
-@pytest.mark.xfail(
-    reason="the child builds its MarkerWorker (FiducialDetector: ~0.5 s wall, ~0.18 s CPU measured under load) on "
-    "the first terminal step that observes, inside the control step: bench_companion saw 180-380 ms steps there, a "
-    "setpoint gap at the start of the final approach; build and start it with the node instead",
-    strict=True,
-)
 def test_marker_worker_runs_before_the_terminal_phase(cfg: SkydockConfig) -> None:
     from skydock.controllers.policy import load_policy, shipped_policy_path
 

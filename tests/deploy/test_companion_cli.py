@@ -156,11 +156,6 @@ def test_malformed_peer_url(capsys: pytest.CaptureFixture[str], key: Path, peer:
     assert repr(peer) in line
 
 
-@pytest.mark.xfail(
-    reason="since 4037b6d _open waits for the autopilot's HEARTBEAT and SYSTEM_TIME (up to --connect-timeout + 3 s) "
-    "before it builds the LinkEndpoint, so a malformed --peer is only refused after that wait",
-    strict=True,
-)
 def test_malformed_peer_url_is_refused_before_waiting(capsys: pytest.CaptureFixture[str], key: Path) -> None:
     t0 = time.monotonic()
     fails(
@@ -357,12 +352,6 @@ def _carrier_node(sitl: RunningSitl, key: Path) -> Any:
     return Companion("carrier", cfg, ap, link)
 
 
-@pytest.mark.xfail(
-    reason="--check never sends on the link, so a relay or router that learns a companion's address from its first "
-    "datagram (skydock sitl's radio relay) never forwards the peer's states to it; and the preflight stops polling "
-    "the link as soon as its own telemetry is complete (at once: _open already waited for it)",
-    strict=True,
-)
 def test_check_link_passes_with_the_carrier_flying(capsys: pytest.CaptureFixture[str], key: Path) -> None:
     with RunningSitl(camera=False) as sitl:
         node = _carrier_node(sitl, key)

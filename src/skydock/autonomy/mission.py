@@ -203,8 +203,10 @@ class MissionSupervisor:
     def _follow_carrier(self, pM_hat: np.ndarray, t: float) -> None:
         """Child role: the transitions the carrier decides for both vehicles (takeoff, release, landed)."""
         PM, PC = self.phase_M, self.phase_C
-        self._go((PC == Phase.GROUND) & (PM == Phase.TAKEOFF), "child", Phase.TAKEOFF, "carried: stack takeoff", t)
-        release = (PC == Phase.TAKEOFF) & (PM == Phase.RELEASE)
+        # a child node started late (the carrier already climbing or releasing) joins as carried, then releases
+        carried = (PC == Phase.GROUND) & np.isin(PM, (Phase.TAKEOFF, Phase.RELEASE))
+        self._go(carried, "child", Phase.TAKEOFF, "carried: stack takeoff", t)
+        release = (PC == Phase.TAKEOFF) & (PM == Phase.RELEASE) & ~carried
         if release.any():
             self.release_deck_W[release] = pM_hat[release]
             self.t_release[release] = t

@@ -52,6 +52,10 @@ def _open(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
     cfg = load_config(args.config, list(args.overrides))
     if args.peer is not None and args.key is None:
         raise SkydockError("--peer needs --key FILE (the pair's link key: skydock keys new)")
+    if args.peer is not None:
+        from skydock.deploy.link import check_url
+
+        check_url(args.peer)  # a malformed --peer is refused before any waiting
     key = None
     if args.key is not None:
         from skydock.deploy.keys import load_key
@@ -133,7 +137,7 @@ def _check(args: argparse.Namespace, autopilot: Any, link: Any, camera: Any, pol
     r_ok = st.range_down_ok if down else st.range_up_ok
     lines.append((bool(r_ok), "range sensor", f"{'downward' if down else 'upward'} DISTANCE_SENSOR"))
     if link is not None:
-        got = link.latest() is not None
+        got = _probe_link(args, autopilot, link)
         lines.append((got, "carrier-child link", f"accepted states from the peer: {'yes' if got else 'none'}"))
     if camera is not None:
         frame = camera.read(2.0)
@@ -144,6 +148,34 @@ def _check(args: argparse.Namespace, autopilot: Any, link: Any, camera: Any, pol
     for ok, item, detail in lines:
         print(f"{'ok  ' if ok else 'FAIL'} {item}: {detail}")
     return 0 if all(ok for ok, _, _ in lines) else 2
+
+
+def _probe_link(args: argparse.Namespace, autopilot: Any, link: Any, timeout_s: float = 3.0) -> bool:
+    """Send this vehicle's state (phase GROUND: the node is not flying) at 20 Hz so that a relay learns this
+    end, and poll the link until a peer state is accepted or ``timeout_s`` passes."""
+    import numpy as np
+
+    from skydock.autonomy.mission import Phase
+    from skydock.config import load_config
+    from skydock.deploy.geometry import deck_centre_from_body, gear_from_body
+    from skydock.deploy.link import LinkState
+
+    cfg = load_config(args.config, list(args.overrides))
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        autopilot.poll()
+        st = autopilot.state
+        p_body = autopilot.p_shared_W
+        if np.all(np.isfinite(p_body)):
+            ref = deck_centre_from_body if args.role == "carrier" else gear_from_body
+            p, v = ref(p_body, st.R_W_B, cfg), np.nan_to_num(st.v_W)
+            t_us = autopilot.utc_us()
+            link.send(LinkState(t_us=t_us if t_us > 0 else int(time.time() * 1e6), p_W=p, v_W=v, phase=Phase.GROUND))
+        link.poll()
+        if link.latest() is not None:
+            return True
+        time.sleep(0.05)
+    return False
 
 
 def _companion(args: argparse.Namespace) -> int:

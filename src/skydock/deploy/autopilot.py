@@ -92,6 +92,8 @@ class Autopilot:
             )
         except (OSError, ValueError) as exc:
             raise AutopilotError(f"--autopilot {url}: cannot open ({exc})") from None
+        except ImportError as exc:  # a serial device without pyserial
+            raise AutopilotError(f"--autopilot {url}: cannot open ({exc}; install pyserial)") from None
         self.state = AutopilotState()
         self.acks: dict[int, int] = {}  # command id -> last MAV_RESULT
         self.statustext: list[str] = []

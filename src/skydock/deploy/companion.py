@@ -121,6 +121,8 @@ class CompanionStats:
 class MarkerWorker:
     """The child camera's frames through the fiducial detector on a thread of its own (30 fps of detection
     would not fit in the control step); the control loop takes the newest measurement it has not used.
+    Built and started with the node; it reads (detects in) frames only while :attr:`active` is set (the
+    terminal loop), and drains them otherwise.
 
     ``attitudes``: (R_W_B child, R_W_D deck) as the control loop last knew them; a frame is converted
     with the attitudes current when it is read (the camera's exposure is a few ms before).
@@ -141,9 +143,14 @@ class MarkerWorker:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="skydock-marker", daemon=True)
+        self._started = False
+        self.active = threading.Event()  # set by the control loop while the terminal loop runs
 
     def start(self) -> None:
-        self._thread.start()
+        """Start reading frames (once; later calls do nothing)."""
+        if not self._started:
+            self._started = True
+            self._thread.start()
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -151,6 +158,8 @@ class MarkerWorker:
             if frame is None:
                 if not self.camera.alive:
                     return
+                continue
+            if not self.active.is_set():  # outside the terminal phase the frames are drained, not read
                 continue
             self.frames += 1
             R_W_B, R_W_D = self.attitudes
@@ -215,7 +224,10 @@ class Companion:
         self._requested: dict[str, float] = {}  # request name -> wall time last sent
         self._latch: str | None = None  # the last latch command sent: "grab" / "release"
         self._marker: tuple[np.ndarray, float] | None = None  # newest detection (e_rel_W, capture boot s)
-        self._vision: MarkerWorker | None = None
+        # the detector is built with the node, not in its first terminal step (a step of its own, measured 50+ ms)
+        self._vision: MarkerWorker | None = MarkerWorker(cfg, camera) if camera is not None else None
+        if self._vision is not None:
+            self._vision.start()
         self.phase_log: list[tuple[float, str, str]] = []
         self.terminal_log: list[list[float]] = []  # one row per policy step (terminal.csv)
         self.stop_reason = ""
@@ -413,9 +425,9 @@ class Companion:
         """The newest marker measurement not yet used: (e_xy (2,), valid, age s at this tick)."""
         if self.camera is None:
             return np.zeros(2), False, 0.0
-        if self._vision is None:
-            self._vision = MarkerWorker(self.cfg, self.camera)
-            self._vision.start()
+        if self._vision is None:  # pragma: no cover - built with the node whenever there is a camera
+            return np.zeros(2), False, 0.0
+        self._vision.active.set()
         self._vision.attitudes = (R_own.copy(), self._peer_R(peer))
         m = self._vision.take()
         if m is None:
@@ -489,6 +501,8 @@ class Companion:
                 )
             ):
                 self.term_active = False
+                if self._vision is not None:
+                    self._vision.active.clear()
             v = cmd.v_ref_C[0] if mode != CHILD_IDLE else np.zeros(3)
         self._send_velocity(v)
         st = self.ap.state

@@ -258,6 +258,11 @@ def _refuse_unsigned(mav: Any, _msg_id: int) -> bool:
     return False
 
 
+def check_url(url: str) -> tuple[str, str, int]:
+    """(scheme, host, port) of a link URL, or one :class:`SkydockError` line naming what is wrong."""
+    return _check_url(url)
+
+
 def _check_url(url: str) -> tuple[str, str, int]:
     scheme, _, rest = str(url).partition(":")
     host, _, port_text = rest.rpartition(":")
