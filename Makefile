@@ -45,6 +45,7 @@ ship: $(STAMP)
 	$(BIN)/skydock train --out runs/ship --seed 0 --force --quiet
 	$(BIN)/skydock train --out runs/ship_long --seed 0 --force --quiet --set training.ppo.updates=$(LONG_UPDATES) --set training.checkpoint_every=8
 	$(BIN)/skydock tune-pd --out runs/ship_pd --force --quiet
+	$(BIN)/skydock tune-mpc --out runs/ship_mpc --force --quiet
 	cp runs/ship/policy.npz $(SHIP_DIR)/ppo_default.npz
 	cp runs/ship/train_metrics.json $(SHIP_DIR)/ppo_default.train_metrics.json
 	cp runs/ship/policy_bc.npz $(SHIP_DIR)/bc_default.npz
@@ -52,6 +53,8 @@ ship: $(STAMP)
 	cp runs/ship_long/train_metrics.json $(SHIP_DIR)/ppo_long.train_metrics.json
 	cp runs/ship_pd/pd_gains.toml $(SHIP_DIR)/pd_default.toml
 	cp runs/ship_pd/pd_tuning.json $(SHIP_DIR)/pd_default.tuning.json
+	cp runs/ship_mpc/mpc_params.toml $(SHIP_DIR)/mpc_default.toml
+	cp runs/ship_mpc/mpc_tuning.json $(SHIP_DIR)/mpc_default.tuning.json
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info

@@ -115,7 +115,7 @@ def register(sub: Any) -> None:
         help="run trial K of the campaign alone (exactly that mission: a trial depends on --seed and K only)",
     )
     p.add_argument("--seed", type=config_int("evaluation.seed"), default=0, help="campaign seed (mission seed space)")
-    p.add_argument("--controller", default="ppo", help="terminal controller: ppo (shipped policy), pd or teacher")
+    p.add_argument("--controller", default="ppo", help="terminal controller: ppo (shipped policy), pd, mpc or teacher")
     p.add_argument("--policy", type=input_file("policy file"), default=None, help="policy file for --controller ppo")
     p.add_argument(
         "--marker",
