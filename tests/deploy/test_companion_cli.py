@@ -8,7 +8,6 @@ to it as it would to PX4 SITL.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import socket
@@ -26,8 +25,6 @@ from skydock.config import SkydockConfig, with_overrides
 from skydock.deploy.e2e import MissionPorts
 from skydock.deploy.keys import write_key
 from skydock.deploy.sitl import SitlBridge
-
-HAS_PYSERIAL = importlib.util.find_spec("serial") is not None
 
 
 @pytest.fixture(autouse=True)
@@ -99,12 +96,6 @@ def test_autopilot_host_that_does_not_resolve(capsys: pytest.CaptureFixture[str]
     assert "--autopilot udpin:no-such-host.invalid:14540: cannot open" in line
 
 
-@pytest.mark.xfail(
-    not HAS_PYSERIAL,
-    reason="a serial --autopilot needs pyserial, which is not a dependency: pymavlink's import of serial "
-    "raises ModuleNotFoundError out of Autopilot() (a traceback, not one error line)",
-    strict=True,
-)
 def test_serial_autopilot_that_does_not_exist(capsys: pytest.CaptureFixture[str]) -> None:
     line = fails(capsys, "companion", "--role", "carrier", "--autopilot", "/dev/skydock-no-such-tty,921600")
     assert "/dev/skydock-no-such-tty" in line
