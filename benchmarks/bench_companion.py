@@ -59,6 +59,9 @@ TIMING_NAME = "bench_timing.json"
 PROFILE_ENV = "SKYDOCK_BENCH_COMPANION_PROFILE"  # set: each node's control loop runs under cProfile (profile.pstats)
 # the rendered-vision configuration the end-to-end missions fly the terminal phase with (benchmarks/bench_e2e.py)
 VISION = ("vision.fiducial.family=apriltag", "autonomy.gate.final_approach_height_m=0.4")
+# a node stops when its autopilot is silent for autopilot_timeout_s of *wall* time (3 s): on this shared 2-core
+# machine a > 3 s scheduling stall once stopped the carrier's node mid-mission; a measuring run waits longer
+MEASURING = ("deploy.companion.autopilot_timeout_s=15",)
 
 
 # ---------------------------------------------------------------------------------------------- in the node
@@ -321,7 +324,7 @@ def main() -> None:
     subprocess.run([*export, "--force"], check=True, stdout=subprocess.DEVNULL)
     from skydock.controllers.policy import SHIPPED_POLICIES
 
-    overrides = (*VISION, *args.overrides)
+    overrides = (*VISION, *MEASURING, *args.overrides)
     runs: dict[str, Any] = {}
     for runtime in [r.strip() for r in args.runtimes.split(",") if r.strip()]:
         if runtime not in ("onnx", "numpy"):
