@@ -13,6 +13,8 @@ bodies FLU (x forward, y left, z up, simulation) and FRD (PX4).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -141,6 +143,22 @@ def quat_flu_enu_to_frd_ned(q_enu_flu_wxyz: np.ndarray) -> np.ndarray:
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     out = quat_mul(quat_mul(Q_NED_ENU, q), Q_FLU_FRD)
     return np.where(out[..., :1] < 0.0, -out, out)
+
+
+def quat_flu_enu_to_frd_ned_one(q_enu_flu_wxyz: np.ndarray | tuple[float, float, float, float]) -> np.ndarray:
+    """:func:`quat_flu_enu_to_frd_ned` of one quaternion (4,), on plain floats (a MAVLink message's conversion,
+    ~20x faster than the batched numpy path at batch size one); equal to it to rounding.
+
+    ``Q_NED_ENU ⊗ (w, x, y, z) ⊗ Q_FLU_FRD = -(w + z, x + y, x - y, w - z) / sqrt(2)``; like the batched
+    path it is an involution (the same function converts back).
+    """
+    w, x, y, z = (float(v) for v in q_enu_flu_wxyz)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    k = math.sqrt(0.5) / n
+    a, b, c, d = k * (w + z), k * (x + y), k * (x - y), k * (w - z)
+    if a > 0.0:  # the result is -(a, b, c, d); keep w >= 0
+        a, b, c, d = -a, -b, -c, -d
+    return np.array([-a, -b, -c, -d])
 
 
 def yaw_ned_rad(q_ned_frd_wxyz: np.ndarray) -> np.ndarray:

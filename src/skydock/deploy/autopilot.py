@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,11 +31,21 @@ import pymap3d
 from skydock.deploy import px4
 from skydock.deploy.px4 import MAV
 from skydock.errors import SkydockError
-from skydock.rotations import quat_flu_enu_to_frd_ned, quat_to_rotmat
+from skydock.rotations import quat_flu_enu_to_frd_ned, quat_flu_enu_to_frd_ned_one, quat_to_rotmat
 
 OFFSET_SAMPLES = 20  # local-to-shared offset: mean of this many GLOBAL - LOCAL samples (1 s at 20 Hz)
 VELOCITY_ONLY = 0b110111000111  # SET_POSITION_TARGET type_mask: ignore position, acceleration, yaw, yaw rate
 POSITION_VELOCITY = 0b110111000000  # position with velocity feed-forward; yaw held
+
+
+class _Buffer:
+    """A write sink for pymavlink while a batch collects a step's messages."""
+
+    def __init__(self) -> None:
+        self.data: list[bytes] = []
+
+    def write(self, buf: bytes) -> None:
+        self.data.append(bytes(buf))
 
 
 class AutopilotError(SkydockError):
@@ -102,6 +113,7 @@ class Autopilot:
         self.offset_W: np.ndarray | None = None  # shared minus local, once averaged
         self._last_heartbeat_sent = -math.inf
         self.last_message_wall_s = time.monotonic()  # host time of the last message from the autopilot
+        self._batch: _Buffer | None = None
 
     # ------------------------------------------------------------------ telemetry
 
@@ -135,7 +147,7 @@ class Autopilot:
             if msg.time_unix_usec > 0:
                 st.utc_offset_us = float(msg.time_unix_usec) - 1000.0 * float(msg.time_boot_ms)
         elif kind == "ATTITUDE_QUATERNION":
-            st.q_W_B = quat_flu_enu_to_frd_ned(np.array([msg.q1, msg.q2, msg.q3, msg.q4]))  # the swap is an involution
+            st.q_W_B = quat_flu_enu_to_frd_ned_one((msg.q1, msg.q2, msg.q3, msg.q4))  # the swap is an involution
             st.R_W_B = np.asarray(quat_to_rotmat(st.q_W_B))
             st.attitude_ok = True
         elif kind == "LOCAL_POSITION_NED":
@@ -221,6 +233,26 @@ class Autopilot:
         return math.isfinite(self.state.utc_offset_us)
 
     # ------------------------------------------------------------------ commands
+
+    @contextlib.contextmanager
+    def batch(self) -> Iterator[None]:
+        """Everything sent inside goes out as one datagram at the end (as PX4 and the SITL bridge pack a step's
+        messages; a datagram per message costs a system call and a wake-up each)."""
+        if self._batch is not None:  # nested: the outer batch sends
+            yield
+            return
+        mav = self.conn.mav
+        real = mav.file
+        buffer = _Buffer()
+        self._batch = buffer
+        mav.file = buffer
+        try:
+            yield
+        finally:
+            mav.file = real
+            self._batch = None
+            if buffer.data:
+                self.conn.write(b"".join(buffer.data))
 
     def heartbeat(self, min_interval_s: float = 1.0) -> None:
         """The companion's HEARTBEAT (an onboard controller), at most once per ``min_interval_s``."""

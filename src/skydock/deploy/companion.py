@@ -231,7 +231,7 @@ class Companion:
         self.phase_log: list[tuple[float, str, str]] = []
         self.terminal_log: list[list[float]] = []  # one row per policy step (terminal.csv)
         self.stop_reason = ""
-        self._reported: dict[str, tuple[bool, int]] = {}
+        self._reported: dict[str, tuple[int, int]] = {}
         self._setpoint: Any = None  # this step's setpoint, sent at the end of the step
         # every state this node sent and every peer state it used (t_us -> p, v): link_states.json, so that a
         # test can prove that no state the peer did not send (a forged one) was ever used
@@ -258,7 +258,8 @@ class Companion:
         self.last_tick_ms = st.time_boot_ms
         if self.t0_ms is None:
             self.t0_ms = st.time_boot_ms
-        self.step()
+        with self.ap.batch():  # the step's commands, reports and setpoint in one datagram
+            self.step()
         self.stats.step_wall_s.append(time.perf_counter() - start)
         return True
 
@@ -387,7 +388,7 @@ class Companion:
                     q_W_B=st.q_W_B.copy(),
                 )
             )
-        self.ap.named_int("SKD_PHASE", own_phase, st.time_boot_ms)
+        self._report({"SKD_PHASE": own_phase})
         link_up = bool(age <= self.cfg.mission.link.timeout_s)
         if carrier:  # the carrier's q_dock (its q_M and the child's q_C) is what starts the coupled descent
             self._report({"SKD_QM": q, "SKD_QDOCK": bool(cmd.q_dock[0]), "SKD_LINK": link_up})
@@ -400,14 +401,15 @@ class Companion:
             self._setpoint = None
             self._note_setpoint()
 
-    def _report(self, flags: dict[str, bool]) -> None:
-        """Flags for the autopilot's log (NAMED_VALUE_INT 0/1): sent when they change and once a second."""
+    def _report(self, flags: dict[str, bool] | dict[str, int]) -> None:
+        """Values for the autopilot's log (NAMED_VALUE_INT: the phase, 0/1 flags): sent when they change and
+        once a second."""
         t_ms = self.ap.state.time_boot_ms
         for name, value in flags.items():
             last = self._reported.get(name)
             if last is None or last[0] != value or t_ms - last[1] >= 1000:
                 self.ap.named_int(name, int(value), t_ms)
-                self._reported[name] = (value, t_ms)
+                self._reported[name] = (int(value), t_ms)
 
     # ------------------------------------------------------------------ child
 

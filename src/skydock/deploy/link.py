@@ -71,7 +71,7 @@ from skydock.autonomy.mission import Phase
 from skydock.deploy.link_config import LinkConfig
 from skydock.deploy.px4 import COMPANION_COMPONENT, enu_to_ned, ned_to_enu
 from skydock.errors import SkydockError
-from skydock.rotations import quat_flu_enu_to_frd_ned
+from skydock.rotations import quat_flu_enu_to_frd_ned_one
 
 FLAG_DOCK_Q = 1 << 0  # the sender's docking confirmation (child: q_C, carrier: q_M)
 FLAG_LATCH_ARMED = 1 << 1  # carrier: the latch may close on a touchdown (capture enabled)
@@ -158,7 +158,7 @@ def encode_state(mav: Any, state: LinkState) -> bytes:
     if state.q_W_B is not None:
         if not (np.isfinite(state.q_W_B).all() and float(np.linalg.norm(state.q_W_B)) > 0.0):
             raise ValueError(f"LinkState.q_W_B = {state.q_W_B} is not a rotation")
-        q = [float(x) for x in quat_flu_enu_to_frd_ned(state.q_W_B)]
+        q = [float(x) for x in quat_flu_enu_to_frd_ned_one(state.q_W_B)]
     odo = mavlink2.MAVLink_odometry_message(
         state.t_us,
         mavlink2.MAV_FRAME_LOCAL_NED,
@@ -198,7 +198,7 @@ def _state_from(odo: Any, dbg: Any) -> LinkState:
     if not math.isnan(q[0]):
         n = float(np.linalg.norm(q))
         # FRD -> NED back to FLU -> ENU (the conversion is its own inverse); not a rotation: NaN, rejected
-        q_W_B = quat_flu_enu_to_frd_ned(q) if math.isfinite(n) and abs(n - 1.0) <= 1e-3 else np.full(4, math.nan)
+        q_W_B = quat_flu_enu_to_frd_ned_one(q) if math.isfinite(n) and abs(n - 1.0) <= 1e-3 else np.full(4, math.nan)
     return LinkState(int(odo.time_usec), pv_W[0], pv_W[1], ints[0], ints[1], ints[2], q_W_B)
 
 
