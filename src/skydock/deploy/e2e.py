@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 KEY_NAME = "link.key"
+LOCKSTEP_AUTOPILOT_TIMEOUT_S = 20.0
 SITL_START_S = 120.0  # the bridge builds the MuJoCo model and the renderer before it prints its first line
 
 
@@ -220,6 +221,8 @@ def run_mission(
         bearing_deg, scale = _wait_ready(out / "sitl.log", procs["sitl"], SITL_START_S)
         # the companions fly the trial's route, as the simulated missions do
         common = ["--scenario", scenario, "--connect-timeout", "30", *sets]
+        if lockstep:  # a loaded machine can stall a process for seconds; simulated time waits for it anyway
+            common += ["--set", f"deploy.companion.autopilot_timeout_s={LOCKSTEP_AUTOPILOT_TIMEOUT_S:g}"]
         common += ["--route-bearing-deg", repr(bearing_deg), "--route-scale", repr(scale)]
         for role, instance in (("carrier", 0), ("child", 1)):
             cmd = [*py, "companion", "--role", role, "--autopilot", f"udpin:127.0.0.1:{ports.base + instance}"]
