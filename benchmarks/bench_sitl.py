@@ -9,11 +9,12 @@ Run once without and once with the child camera (``--camera-port``; the scripted
 stream). Reported: steps per wall second, real-time factor, lockstep timeouts, the bridge's CPU per step
 (ms) and the scripted companions' CPU per step, rendered camera frames.
 
-(b) **mission**: ``--missions N`` full missions with the real companions through
-:func:`skydock.deploy.e2e.run_mission` (scenario ``--scenario``, trials 0..N-1, ``policy="teacher"``, the
-overrides ``vision.fiducial.family=apriltag`` and ``autonomy.gate.final_approach_height_m=0.4``): success,
-wall s, simulated s, real-time factor, lockstep timeouts, the companions' step p99 and the CPU seconds of
-the three processes together.
+(b) **mission**: ``--missions N`` full missions (trials K..K+N-1, K = ``--first-trial``) with the real
+companions through :func:`skydock.deploy.e2e.run_mission` (scenario ``--scenario``, ``policy="teacher"``,
+the overrides ``vision.fiducial.family=apriltag`` and ``autonomy.gate.final_approach_height_m=0.4``):
+success, wall s, simulated s, real-time factor, lockstep timeouts, the companions' step median and p99,
+the CPU and wall seconds of each of the three processes (through a launcher that records its own rusage)
+and the child's camera frames read and marker detections.
 
 ``--profile DIR`` writes cProfile files: ``bridge_camera.prof`` / ``bridge_nocamera.prof`` for (a) (the
 bridge's ``run``) and ``sitl.prof``, ``carrier.prof``, ``child.prof`` of the first mission in (b) (each
@@ -253,16 +254,16 @@ def _profiling_python(folder: Path) -> str:
     return str(script)
 
 
-def bench_missions(n: int, scenario: str, out: Path, profile: Path | None) -> dict[str, Any]:
+def bench_missions(n: int, scenario: str, out: Path, profile: Path | None, first: int = 0) -> dict[str, Any]:
     from skydock.deploy.e2e import run_mission
 
     rows = []
-    for trial in range(n):
+    for trial in range(first, first + n):
         cpu0 = _cpu_children_s()
         real_exe = sys.executable
         folder = out / f"{scenario}_{trial}"
         folder.mkdir(parents=True, exist_ok=True)
-        profiled = profile is not None and trial == 0
+        profiled = profile is not None and trial == first
         # run_mission starts its processes with sys.executable: a wrapper that profiles them or records their CPU
         sys.executable = _profiling_python(profile) if profiled and profile is not None else _rusage_python(folder)
         try:
@@ -316,7 +317,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--part", choices=("bridge", "mission", "all"), default="all")
     ap.add_argument("--sim-s", type=float, default=30.0, help="(a) simulated seconds per bridge run")
-    ap.add_argument("--missions", type=int, default=1, help="(b) full missions (trials 0..N-1)")
+    ap.add_argument("--missions", type=int, default=1, help="(b) full missions (trials K..K+N-1)")
+    ap.add_argument("--first-trial", type=int, default=0, metavar="K", help="(b) the first mission trial")
     ap.add_argument("--scenario", default="near", help="(b) mission scenario")
     ap.add_argument("--out", type=Path, default=None, help="(b) folder for the missions' outputs (default: temp)")
     ap.add_argument("--profile", type=Path, default=None, help="write cProfile files into this folder")
@@ -337,7 +339,7 @@ def main() -> int:
     if args.part in ("mission", "all"):
         with contextlib.ExitStack() as stack:
             out = args.out or Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="bench_sitl_")))
-            report["mission"] = bench_missions(args.missions, args.scenario, out, args.profile)
+            report["mission"] = bench_missions(args.missions, args.scenario, out, args.profile, args.first_trial)
     report["loadavg_end"] = _loadavg()
     print(json.dumps(report, indent=2))
     return 0

@@ -398,18 +398,19 @@ class SitlVehicle:
         """
         use_p = not (type_mask & 0b111)
         use_v = not (type_mask & 0b111000)
-        p = np.array(p_ned, dtype=np.float64)
-        v = np.array(v_ned, dtype=np.float64)
+        pn, pe, pd = (float(x) for x in p_ned)
+        vn, ve, vd = (float(x) for x in v_ned)
         ok = frame == MAV.MAV_FRAME_LOCAL_NED and (use_p or use_v)
-        ok = ok and (not use_p or bool(np.all(np.isfinite(p)))) and (not use_v or bool(np.all(np.isfinite(v))))
+        ok = ok and (not use_p or all(map(math.isfinite, (pn, pe, pd))))
+        ok = ok and (not use_v or all(map(math.isfinite, (vn, ve, vd))))
         if not ok:
             self.setpoints_ignored += 1
             return False
-        self.sp = OffboardSetpoint(
+        self.sp = OffboardSetpoint(  # NED -> ENU: (east, north, up) = (y, x, -z), as px4.ned_to_enu
             t_s=t_s,
             time_boot_ms=int(time_boot_ms),
-            p_W_m=self.world_from_ned(p) if use_p else None,
-            v_W_m_s=np.asarray(px4.ned_to_enu(v)) if use_v else None,
+            p_W_m=self.origin_W_m + np.array([pe, pn, -pd]) if use_p else None,
+            v_W_m_s=np.array([ve, vn, -vd]) if use_v else None,
         )
         self.sp_times.append(t_s)
         horizon = t_s - self.cfg.offboard_loss_timeout_s - 1e-9
