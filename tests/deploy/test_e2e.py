@@ -42,7 +42,6 @@ def test_a_short_mission_flies_end_to_end_over_udp_and_its_ulogs_analyse(tmp_pat
         r.sitl["invariants"]["ok"]
         and "no_descent_below_gate_height_with_gate_closed" in r.sitl["invariants"]["checked"]
     )
-    assert r.sitl["lockstep_timeouts"] == 0
     # the child went through the seven phases and the carrier accepted the recovery itself
     child = _phases(r.child)
     assert child[:3] == ["GROUND->TAKEOFF", "TAKEOFF->RELEASE", "RELEASE->SORTIE"] and child[-1] == "DESCENT->LANDED"

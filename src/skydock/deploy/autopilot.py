@@ -80,6 +80,7 @@ class AutopilotState:
     range_up_m: float = math.nan
     range_up_ok: bool = False
     landed_state: int = 0  # MAV_LANDED_STATE
+    powered_off: bool = False  # the last HEARTBEAT said MAV_STATE_POWEROFF
 
 
 class Autopilot:
@@ -141,6 +142,7 @@ class Autopilot:
             if msg.get_srcComponent() != self.target_component:
                 return
             st.heartbeat_wall_s = time.monotonic()
+            st.powered_off = int(msg.system_status) == MAV.MAV_STATE_POWEROFF  # the autopilot is shutting down
             st.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
             st.mode = px4.mode_name(msg.custom_mode)
         elif kind == "SYSTEM_TIME":

@@ -264,8 +264,9 @@ class Companion:
         return True
 
     def run(self, duration_s: float | None = None, stop: Any = None) -> str:
-        """Tick until ``duration_s`` of autopilot time, ``stop.is_set()``, the mission's end plus 2 s, or the
-        autopilot falls silent for ``deploy.companion.autopilot_timeout_s``; returns why it stopped."""
+        """Tick until ``duration_s`` of autopilot time, ``stop.is_set()``, the mission's end plus 2 s, the
+        autopilot's POWEROFF HEARTBEAT, or the autopilot falls silent for ``deploy.companion.autopilot_timeout_s``;
+        returns why it stopped."""
         self.stop_reason = self._run(duration_s, stop)
         return self.stop_reason
 
@@ -275,6 +276,8 @@ class Companion:
         fds = [fd for fd in (self.ap.fileno(), _link_fileno(self.link)) if fd is not None]
         while stop is None or not stop.is_set():
             if not self.tick():
+                if self.ap.state.powered_off:
+                    return "autopilot powered off"
                 if time.monotonic() - self.ap.last_message_wall_s > timeout:
                     return f"autopilot silent for {timeout:g} s"
                 if fds:  # sleep until a datagram arrives (a lockstep SITL waits for this node's answer)
