@@ -216,7 +216,7 @@ def _companion(args: argparse.Namespace) -> int:
             node.write_summary(out / "companion.json")
         keys = ("role", "final_phase", "ticks", "setpoints", "stopped")
         print(json.dumps({k: summary[k] for k in keys if k in summary}))
-        return 3 if why.startswith("autopilot silent") else 0
+        return 3 if why.startswith("autopilot") else 0  # the autopilot went away (silent or powered off)
     finally:
         for thing in (camera, link, autopilot):
             if thing is not None:
