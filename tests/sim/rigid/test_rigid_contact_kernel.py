@@ -20,11 +20,12 @@ def _step(touching: bool, child_tilt_deg: float, state: dict[str, np.ndarray], v
     qpos[0, 1, 3:] = _quat_about_x(child_tilt_deg)
     qvel = np.zeros((1, 2, 6))
     qvel[0, 1, 2] = vz_rel
-    foot_row = np.array([-1, 0])  # geom 1 is pair 0's foot, geom 0 the deck
-    geom1 = np.array([0] if touching else [], dtype=np.int64)
-    geom2 = np.array([1] if touching else [], dtype=np.int64)
+    foot_row = np.array([-1, 0], dtype=np.int64)  # geom 1 is pair 0's foot, geom 0 the deck
+    # the argument types the world passes (MuJoCo's contact geoms as int32, eq_active bool): one compiled kernel
+    geom1 = np.array([0] if touching else [], dtype=np.int32)
+    geom2 = np.array([1] if touching else [], dtype=np.int32)
     kn.contact_update_kernel(
-        geom1, geom2, foot_row, qpos, qvel, np.zeros(1, dtype=np.uint8), np.zeros(1, dtype=np.int64),
+        geom1, geom2, foot_row, qpos, qvel, np.zeros(1, dtype=bool), np.zeros(1, dtype=np.int64),
         0.35, math.cos(math.radians(30.0)), 0.02, 0.004,
         state["touched"], state["in_contact"], state["air"], state["hard"], state["impact"], state["tip"],
         state["bounce"],
