@@ -25,6 +25,7 @@ from skydock.config import SkydockConfig, to_toml
 from skydock.controllers.mpc import MPCController
 from skydock.controllers.mpc_config import MPCConfig
 from skydock.learning.rollouts import run_episodes
+from skydock.learning.tune_pd import tuning_record
 from skydock.progress import progress_bar
 from skydock.rng import SEED_SPACE_TUNE
 from skydock.runio import write_json_atomic, write_text_atomic
@@ -101,19 +102,8 @@ def tune_mpc(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = F
     history = [{"trial": t.number, "params": t.params, **t.user_attrs} for t in study.trials]
     result = {
         "params": dataclasses.asdict(params),
-        "best_trial": best.number,
-        "tuning_success_rate": best.user_attrs["success_rate"],
-        "tuning_median_planar_error_m": best.user_attrs["median_planar_error_m"],
         "tuning_solver_failures": best.user_attrs["solver_failures"],
-        "trials": tc.trials,
-        "episodes_per_trial": tc.episodes_per_trial,
-        "episodes_total": tc.trials * tc.episodes_per_trial,
-        "difficulty": 1.0,
-        "world": tc.world,
-        "seeds": {"sampler": tc.seed, "episodes": episode_seed, "seed_space": SEED_SPACE_TUNE},
-        "search_space": {k: {"low": lo, "high": hi, "log": log} for k, (lo, hi, log) in SEARCH_SPACE.items()},
-        "wall_time_s": time.perf_counter() - t0,
-        "history": history,
+        **tuning_record(best, tc, episode_seed, SEARCH_SPACE, t0, history),
     }
     if out_dir is not None:
         write_json_atomic(out_dir / "mpc_tuning.json", result)

@@ -95,8 +95,19 @@ def tune_pd(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = Fa
         }
         for t in study.trials
     ]
-    result = {
-        "gains": dataclasses.asdict(gains),
+    result = {"gains": dataclasses.asdict(gains), **tuning_record(best, tc, episode_seed, SEARCH_SPACE, t0, history)}
+    if out_dir is not None:
+        write_json_atomic(out_dir / "pd_tuning.json", result)
+        write_text_atomic(out_dir / "pd_gains.toml", "[autonomy.pd]\n" + to_toml(gains))
+    return result
+
+
+def tuning_record(
+    best: Any, tc: Any, episode_seed: int, search_space: dict[str, Any], t0: float, history: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """The fields every Optuna tuning record shares (the PD's and the MPC's): best trial, budget, seeds,
+    search space, wall time and history."""
+    return {
         "best_trial": best.number,
         "tuning_success_rate": best.user_attrs["success_rate"],
         "tuning_median_planar_error_m": best.user_attrs["median_planar_error_m"],
@@ -106,14 +117,10 @@ def tune_pd(cfg: SkydockConfig, out_dir: Path | None = None, progress: bool = Fa
         "difficulty": 1.0,
         "world": tc.world,
         "seeds": {"sampler": tc.seed, "episodes": episode_seed, "seed_space": SEED_SPACE_TUNE},
-        "search_space": {k: {"low": lo, "high": hi, "log": log} for k, (lo, hi, log) in SEARCH_SPACE.items()},
+        "search_space": {k: {"low": lo, "high": hi, "log": log} for k, (lo, hi, log) in search_space.items()},
         "wall_time_s": time.perf_counter() - t0,
         "history": history,
     }
-    if out_dir is not None:
-        write_json_atomic(out_dir / "pd_tuning.json", result)
-        write_text_atomic(out_dir / "pd_gains.toml", "[autonomy.pd]\n" + to_toml(gains))
-    return result
 
 
 def pd_config_from_file(path: Path, cfg: SkydockConfig) -> SkydockConfig:
